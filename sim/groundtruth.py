@@ -1,0 +1,79 @@
+"""Exact ground truth of lidar points from the scene's analytic motion (no box approximations).
+
+Flow convention (OpenSceneFlow): coordinates of the same material point at t + dt in the ego frame at
+t + dt, minus its stored coordinates at t. For a point x_i stored in the frame's ego frame, captured at
+time t_i on an object whose exact world displacement over [t_i, t_i + dt] is D_i:
+
+    flow_i = (ego_motion applied to x_i - x_i) + R_ego(t + dt)^T D_i
+
+so background points (D = 0) carry exactly the ego-motion flow of their stored coordinates (what
+trainers assume), and an object point carries in addition its own exact motion over one frame interval
+from the moment it was captured. With INSTANT or DESKEWED timing this equals the definition exactly; with
+RAW timing x_i is the distorted position the sensor delivered and the same formula keeps the file
+self-consistent (the residual flow is still the material point's true displacement).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dogflow.frame import LidarTruth, ego_motion_flow
+from sim.scene import Scene
+
+Array = np.ndarray
+
+
+def object_motion(
+    scene: Scene, object_index: Array, world_m: Array, times_s: Array, dt_s: float
+) -> tuple[Array, Array]:
+    """World velocity (N, 3) at (world_m, times_s) and world displacement (N, 3) over [t, t + dt].
+
+    object_index (N,) int32: -1 (clutter) and static objects do not move.
+    """
+    velocity = np.zeros_like(world_m)
+    displacement = np.zeros_like(world_m)
+    for index in np.unique(object_index[object_index >= 0]):
+        motion = scene.objects[index].motion
+        if motion is None:
+            continue
+        rows = np.flatnonzero(object_index == index)
+        p, t = world_m[rows], times_s[rows]
+        velocity[rows] = motion.point_velocity_mps(p, t)
+        displacement[rows] = motion.displace(p, t, t + dt_s) - p
+    return velocity, displacement
+
+
+def lidar_truth(
+    scene: Scene,
+    object_index: Array,
+    world_true_m: Array,
+    times_s: Array,
+    stored_m: Array,
+    pose: Array,
+    next_pose: Array,
+    dt_s: float,
+    clutter_kind: Array,
+    clutter_flow_valid: bool,
+) -> LidarTruth:
+    """Ground truth for D stored points (see the module docstring).
+
+    object_index (D,) int32, world_true_m (D, 3) true surface points, times_s (D,) capture times,
+    stored_m (D, 3) stored ego-frame coordinates, pose / next_pose (4, 4) world_T_ego at t and t + dt,
+    clutter_kind (D,) uint8 (clutter has object_index -1). clutter_flow_valid: whether clutter points are
+    valid for evaluation (as static background, the TruckScenes view) or excluded.
+    """
+    velocity, displacement = object_motion(scene, object_index, world_true_m, times_s, dt_s)
+    ego_motion = np.linalg.inv(next_pose) @ pose
+    flow = ego_motion_flow(stored_m, ego_motion) + displacement @ next_pose[:3, :3]
+    hit = object_index >= 0
+    safe = np.where(hit, object_index, 0)
+    is_clutter = clutter_kind != 0
+    return LidarTruth(
+        flow_m=flow.astype(np.float32),
+        flow_is_valid=~is_clutter | clutter_flow_valid,
+        category=np.where(hit, scene.categories[safe], 0).astype(np.uint8),
+        instance_id=np.where(hit, scene.instance_ids[safe], 0).astype(np.int32),
+        is_ground=hit & scene.is_ground[safe],
+        velocity_mps=(velocity @ pose[:3, :3]).astype(np.float32),
+        clutter_kind=clutter_kind.astype(np.uint8),
+    )

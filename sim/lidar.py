@@ -1,0 +1,165 @@
+"""Rotating long-range lidar: sweep geometry with per-ray times, clear-weather return physics, detection.
+
+Physics (HELIOS++ / LISA laser radar equation for an extended Lambertian target):
+    P / P_threshold = (rho cos(theta) T(R) / R^2) / (0.1 / R10^2)
+with R10 the datasheet range of a 10 % target (50 % detection probability) and T(R) = exp(-2 alpha R) the
+two-way transmission (1 in clear air; the weather models supply alpha). A return is detected when its
+margin 10 log10(P / P_threshold) plus a Gaussian fluctuation (sigma `detection_sigma_db`) is positive, so
+dark and far targets fade out gradually and earlier than bright ones. Range noise grows as SNR falls.
+
+Intensity calibration: the reported intensity is a range-compensated reflectivity, I = rho cos(theta) T(R)
+(the sensor compensates 1/R^2 but cannot know the weather's T), with log-normal speckle, clipped to [0, 1]
+and quantised to 8 bits (k / 255), as long-range automotive units report calibrated reflectivity 0-255.
+On this scale DoGFlow's threshold 0.008 is 2/255: hard targets (rho >= 0.03 at moderate incidence) lie
+above it, and weather clutter (drop/flake returns ~1e-3, see the weather models) lies below, as on real data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+
+from sim.motion import RigidMotion
+from sim.raycast.base import RayHits
+from sim.rig import LidarSpec, MountedLidar
+
+Array = np.ndarray
+
+REFERENCE_REFLECTIVITY = 0.1  # datasheet max range is quoted for a 10 % Lambertian target
+
+
+class Timing(StrEnum):
+    """How ray times and stored coordinates relate to the frame time.
+
+    INSTANT: every ray at the frame time (no motion distortion; an idealised global shutter).
+    RAW: each ray at its own time in the sweep; each point stored in the ego frame at its own capture time,
+         as a sensor delivers it (ego and actor motion both distort the cloud).
+    DESKEWED: each ray at its own time; points moved into the ego frame at the frame time using the exact
+         ego motion (ego distortion removed, actors still smeared, as real deskewing does).
+    """
+
+    INSTANT = "instant"
+    RAW = "raw"
+    DESKEWED = "deskewed"
+
+
+@dataclass(frozen=True, eq=False)
+class LidarRays:
+    """Emitted rays of one sweep, ordered by firing time (column-major: column, then channel).
+
+    origins_m, directions: (N, 3) float64 world frame. times_s: (N,) float64. channel: (N,) int16.
+    """
+
+    origins_m: Array
+    directions: Array
+    times_s: Array
+    channel: Array
+
+    def __len__(self) -> int:
+        return len(self.times_s)
+
+
+def sweep_rays(lidar: MountedLidar, ego: RigidMotion, frame_time_s: float, timing: Timing) -> LidarRays:
+    """All rays of one sweep of `lidar` in the world frame, each with its firing time."""
+    spec = lidar.spec
+    columns = np.arange(spec.azimuth_columns)
+    sign = -1.0 if spec.clockwise else 1.0
+    azimuth = np.deg2rad(spec.start_azimuth_deg) + sign * 2 * np.pi * columns / spec.azimuth_columns
+    azimuth = np.angle(np.exp(1j * azimuth))  # wrap to (-pi, pi]
+    lo, hi = np.deg2rad(spec.azimuth_fov_deg)
+    keep = (azimuth >= lo) & (azimuth <= hi)
+    columns, azimuth = columns[keep], azimuth[keep]
+    if timing == Timing.INSTANT:
+        column_time = np.full(len(columns), frame_time_s)
+    else:
+        column_time = frame_time_s + spec.sweep_offset_s + columns * (spec.sweep_s / spec.azimuth_columns)
+    elevation = np.deg2rad(np.asarray(spec.elevations_deg))
+    ce, se = np.cos(elevation), np.sin(elevation)
+    d_sensor = np.stack(
+        [
+            ce[None, :] * np.cos(azimuth)[:, None],
+            ce[None, :] * np.sin(azimuth)[:, None],
+            np.broadcast_to(se, (len(azimuth), len(se))),
+        ],
+        axis=-1,
+    )  # (A, C, 3)
+    r_es, t_es = lidar.ego_T_sensor[:3, :3], lidar.ego_T_sensor[:3, 3]
+    d_ego = d_sensor @ r_es.T
+    psi = ego.heading_rad(column_time)
+    c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
+    d_world = np.stack(
+        [c * d_ego[..., 0] - s * d_ego[..., 1], s * d_ego[..., 0] + c * d_ego[..., 1], d_ego[..., 2]], -1
+    )
+    origin = ego.to_world(np.broadcast_to(t_es, (len(column_time), 3)), column_time)  # (A, 3)
+    n_ch = len(elevation)
+    return LidarRays(
+        np.repeat(origin, n_ch, axis=0),
+        d_world.reshape(-1, 3),
+        np.repeat(column_time, n_ch),
+        np.tile(np.arange(n_ch, dtype=np.int16), len(column_time)),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Returns:
+    """The strongest (or chosen) return of each ray before detection.
+
+    range_m: (N,) float64 true range (inf: nothing). power_ratio: (N,) float64 P / P_threshold.
+    intensity: (N,) float64 range-compensated reflectivity rho cos(theta) T(R).
+    object_index: (N,) int32 hit object (-1: none or clutter). clutter_kind: (N,) uint8 ClutterKind.
+    """
+
+    range_m: Array
+    power_ratio: Array
+    intensity: Array
+    object_index: Array
+    clutter_kind: Array
+
+
+def hard_target_returns(
+    spec: LidarSpec, hits: RayHits, reflectivity: Array, transmission: Array | float = 1.0
+) -> Returns:
+    """Returns from the hard targets hit: reflectivity (N,) per ray, two-way transmission T(R) per ray."""
+    r = hits.distance_m
+    hit = hits.hit & (r >= spec.min_range_m)
+    safe_r = np.where(hit, r, 1.0)
+    intensity = np.where(hit, reflectivity * hits.cos_incidence * transmission, 0.0)
+    power = intensity / safe_r**2 / (REFERENCE_REFLECTIVITY / spec.range_at_10pct_m**2)
+    return Returns(
+        np.where(hit, r, np.inf),
+        np.where(hit, power, 0.0),
+        intensity,
+        np.where(hit, hits.object_index, -1).astype(np.int32),
+        np.zeros(len(r), np.uint8),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Detections:
+    """Detected returns: mask over rays plus measured range and reported intensity of the detected ones."""
+
+    detected: Array  # (N,) bool over rays
+    range_m: Array  # (D,) float64 measured range
+    intensity: Array  # (D,) float32 reported intensity
+
+
+def detect(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detections:
+    """Threshold with fluctuation, random dropouts, range noise and intensity speckle; fixed draw order."""
+    n = len(returns.range_m)
+    with np.errstate(divide="ignore"):
+        margin_db = 10.0 * np.log10(returns.power_ratio)
+    fluctuation = rng.standard_normal(n) * spec.detection_sigma_db
+    dropout = rng.random(n) < spec.dropout_probability
+    detected = (margin_db + fluctuation > 0) & ~dropout & (returns.range_m <= spec.max_range_m)
+    noise = rng.standard_normal(n)
+    speckle = rng.standard_normal(n)
+    ratio = returns.power_ratio[detected]
+    sigma = np.sqrt(spec.range_noise_m**2 + spec.range_noise_threshold_m**2 / ratio)
+    measured = returns.range_m[detected] + sigma * noise[detected]
+    s = spec.intensity_speckle
+    raw = returns.intensity[detected] * np.exp(s * speckle[detected] - 0.5 * s * s)
+    levels = spec.intensity_levels
+    reported = np.round(np.clip(raw, 0.0, 1.0) * levels) / levels
+    return Detections(detected, np.maximum(measured, spec.min_range_m), reported.astype(np.float32))

@@ -1,0 +1,153 @@
+"""Exact analytic rigid motion on a road: constant yaw rate, body-frame velocity, longitudinal acceleration.
+
+Body frame: x forward, y left, z up; origin at the centre of the footprint on the ground. The heading is
+psi(t) = yaw + omega t and the body-frame velocity u(t) = v_body + a t e_x, so the world velocity of the
+origin is Rz(psi(t)) u(t) and its position the closed-form integral below. With a < 0 the body brakes to a
+stop at t_stop = -v_x / a and stays there (no reversing). Every surface point's velocity is exact:
+v(p, t) = v_c(t) + omega e_z x (p - c(t)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+Array = np.ndarray
+
+
+def _series_i1(iw: Array, t: Array, terms: int = 24) -> Array:
+    """integral_0^t tau exp(i w tau) d tau by its Taylor series (stable for small |w t|)."""
+    total = np.zeros_like(iw * t)
+    power = np.ones_like(total)
+    factorial = 1.0
+    for k in range(terms):
+        if k:
+            factorial *= k
+            power = power * iw * t
+        total = total + power * t**2 / (factorial * (k + 2))
+    return total
+
+
+def _integrals(omega: float, t: Array) -> tuple[Array, Array]:
+    """I0 = int_0^t e^{i w s} ds and I1 = int_0^t s e^{i w s} ds, exact and stable for any w."""
+    t = np.asarray(t, dtype=np.float64)
+    half = 0.5 * omega * t
+    i0 = t * np.exp(1j * half) * np.sinc(half / np.pi)
+    iw = 1j * omega
+    small = np.abs(omega * t) < 0.5
+    i1 = np.empty_like(i0)
+    i1[small] = _series_i1(np.full(int(small.sum()), iw), t[small])
+    big = ~small
+    if big.any():
+        i1[big] = (t[big] * np.exp(iw * t[big]) - i0[big]) / iw
+    return i0, i1
+
+
+@dataclass(frozen=True)
+class RigidMotion:
+    """Planar rigid motion with exact pose and velocity at any time t (seconds from the scenario start).
+
+    position_m: (3,) body origin at t = 0, world frame. yaw_rad: heading at t = 0 (0 = world +x).
+    velocity_body_mps: (3,) velocity in the body frame (forward, left, up) at t = 0.
+    yaw_rate_radps: constant yaw rate. accel_mps2: longitudinal acceleration along body x.
+    """
+
+    position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_rad: float = 0.0
+    velocity_body_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_rate_radps: float = 0.0
+    accel_mps2: float = 0.0
+
+    @property
+    def is_static(self) -> bool:
+        return not any(self.velocity_body_mps) and self.yaw_rate_radps == 0.0 and self.accel_mps2 == 0.0
+
+    @property
+    def stop_time_s(self) -> float:
+        """Time at which braking (a < 0) brings forward speed to zero; inf when it never stops."""
+        vx = self.velocity_body_mps[0]
+        if self.accel_mps2 < 0 and vx > 0:
+            return -vx / self.accel_mps2
+        return np.inf
+
+    def _moving_time(self, t_s: Array) -> Array:
+        return np.minimum(np.asarray(t_s, dtype=np.float64), self.stop_time_s)
+
+    def heading_rad(self, t_s: Array) -> Array:
+        """(T,) heading psi(t)."""
+        return self.yaw_rad + self.yaw_rate_radps * self._moving_time(t_s)
+
+    def center_m(self, t_s: Array) -> Array:
+        """(T, 3) world position of the body origin."""
+        t = np.atleast_1d(self._moving_time(t_s))
+        vx, vy, vz = self.velocity_body_mps
+        i0, i1 = _integrals(self.yaw_rate_radps, t)
+        xy = np.exp(1j * self.yaw_rad) * ((vx + 1j * vy) * i0 + self.accel_mps2 * i1)
+        x0, y0, z0 = self.position_m
+        return np.column_stack([x0 + xy.real, y0 + xy.imag, z0 + vz * t])
+
+    def velocity_mps(self, t_s: Array) -> Array:
+        """(T, 3) world velocity of the body origin."""
+        t_raw = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
+        t = self._moving_time(t_raw)
+        vx, vy, vz = self.velocity_body_mps
+        psi = self.yaw_rad + self.yaw_rate_radps * t
+        w = np.exp(1j * psi) * (vx + self.accel_mps2 * t + 1j * vy)
+        out = np.column_stack([w.real, w.imag, np.full_like(t, vz)])
+        out[t_raw > self.stop_time_s] = 0.0
+        return out
+
+    def yaw_rate_at(self, t_s: Array) -> Array:
+        """(T,) yaw rate (zero once stopped)."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
+        return np.where(t > self.stop_time_s, 0.0, self.yaw_rate_radps)
+
+    def pose(self, t_s: Array) -> Array:
+        """(T, 4, 4) world_T_body."""
+        psi = np.atleast_1d(self.heading_rad(t_s))
+        out = np.zeros((len(psi), 4, 4))
+        c, s = np.cos(psi), np.sin(psi)
+        out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
+        out[:, 2, 2] = out[:, 3, 3] = 1.0
+        out[:, :3, 3] = self.center_m(t_s)
+        return out
+
+    def point_velocity_mps(self, points_m: Array, t_s: Array) -> Array:
+        """(N, 3) world velocity of material points at world positions (N, 3) and times (N,)."""
+        v = self.velocity_mps(t_s)
+        omega = self.yaw_rate_at(t_s)
+        r = points_m - self.center_m(t_s)
+        return v + np.column_stack([-omega * r[:, 1], omega * r[:, 0], np.zeros(len(r))])
+
+    def to_body(self, points_m: Array, t_s: Array) -> Array:
+        """(N, 3) body-frame coordinates of world points (N, 3) at per-point times (N,)."""
+        psi = self.heading_rad(t_s)
+        d = points_m - self.center_m(t_s)
+        c, s = np.cos(psi), np.sin(psi)
+        return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
+
+    def rotate_to_body(self, vectors: Array, t_s: Array) -> Array:
+        """(N, 3) body-frame components of world vectors (N, 3) at times (N,)."""
+        psi = self.heading_rad(t_s)
+        c, s = np.cos(psi), np.sin(psi)
+        return np.column_stack(
+            [c * vectors[:, 0] + s * vectors[:, 1], -s * vectors[:, 0] + c * vectors[:, 1], vectors[:, 2]]
+        )
+
+    def to_world(self, body_points_m: Array, t_s: Array) -> Array:
+        """(N, 3) world coordinates of body-frame points (N, 3) at times (N,)."""
+        return self.rotate_to_world(body_points_m, t_s) + self.center_m(t_s)
+
+    def rotate_to_world(self, body_vectors: Array, t_s: Array) -> Array:
+        psi = self.heading_rad(t_s)
+        c, s = np.cos(psi), np.sin(psi)
+        v = body_vectors
+        return np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]])
+
+    def displace(self, points_m: Array, t0_s: Array, t1_s: Array) -> Array:
+        """(N, 3) world positions at t1 of the material points that are at `points_m` (N, 3) at t0."""
+        return self.to_world(self.to_body(points_m, t0_s), t1_s)
+
+
+STATIC = RigidMotion()

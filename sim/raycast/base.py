@@ -1,0 +1,215 @@
+"""The ray-casting interface and the backend-independent algorithm around it.
+
+A backend only supplies a `MeshIntersector`: first hits of rays against a fixed set of meshes. The
+`SceneCaster` does the rest, identically for every backend:
+- the static world is one intersector, built once, in a frame shifted to the world's centre so float32
+  keeps millimetre precision over kilometres;
+- each actor is an intersector of its body-frame mesh, built once; a ray that may reach the actor is moved
+  into the actor's body frame at that ray's own time (exact analytic motion), so moving actors need no
+  rebuild and motion distortion is exact;
+- rays are culled per actor by a cone test against the actor's bounding sphere swept over the rays' time
+  span (conservative), so the per-actor work is proportional to the rays that can hit it;
+- the hit distance is refined in float64 by intersecting the ray with the hit triangle's plane, so range
+  precision at 300 m is that of float64, not of the backend's float32.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from dogflow.errors import InputError
+from sim.scene import Scene
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class RayHits:
+    """First hits of N rays. Misses: distance inf, object_index -1, triangle_index -1, normal 0.
+
+    distance_m: (N,) float64. object_index: (N,) int32 into scene.objects. triangle_index: (N,) int32.
+    normal: (N, 3) float64 unit world-frame normal facing the ray. cos_incidence: (N,) float64 in [0, 1].
+    """
+
+    distance_m: Array
+    object_index: Array
+    triangle_index: Array
+    normal: Array
+    cos_incidence: Array
+
+    @property
+    def hit(self) -> Array:
+        return self.object_index >= 0
+
+
+class RayCaster(Protocol):
+    def cast(
+        self, origins_m: Array, directions: Array, times_s: Array | float, max_range_m: Array | float
+    ) -> RayHits:
+        """Cast world-frame rays, each at its own time; see RayHits."""
+        ...
+
+
+class MeshIntersector(Protocol):
+    """First hits against a fixed set of triangle meshes (a backend's only job)."""
+
+    def first_hit(self, origins: Array, directions: Array, tfar: Array) -> tuple[Array, Array, Array]:
+        """(N, 3), (N, 3), (N,) float64 -> geometry (N,) int32 (-1 miss), triangle (N,) int32, t (N,)."""
+        ...
+
+
+IntersectorFactory = Callable[[Sequence[tuple[Array, Array]]], MeshIntersector]
+"""Builds an intersector from [(vertices (V, 3) float64, faces (F, 3) int32), ...]."""
+
+
+@dataclass(frozen=True, eq=False)
+class _Triangles:
+    """float64 triangle data of one object, in its own frame, for exact refinement."""
+
+    v0: Array  # (F, 3)
+    normal: Array  # (F, 3) unit
+
+    @staticmethod
+    def of(vertices: Array, faces: Array) -> _Triangles:
+        tri = vertices[faces]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        norm = np.linalg.norm(n, axis=1, keepdims=True)
+        return _Triangles(tri[:, 0], n / np.where(norm > 0, norm, 1.0))
+
+
+def _check_rays(origins_m: Array, directions: Array, times_s: Array, max_range_m: Array) -> None:
+    n = len(origins_m)
+    for name, a, shape in [("origins_m", origins_m, (n, 3)), ("directions", directions, (n, 3))]:
+        if a.shape != shape:
+            raise InputError(f"ray {name}: shape {a.shape}, expected (N, 3)")
+        if not np.isfinite(a).all():
+            raise InputError(f"ray {name}: holds NaN or infinite values")
+    if times_s.shape != (n,) or max_range_m.shape != (n,):
+        raise InputError(f"ray times / max ranges must have shape ({n},)")
+    if n and np.abs(np.einsum("ij,ij->i", directions, directions) - 1.0).max() > 1e-6:
+        raise InputError("ray directions must be unit vectors")
+
+
+class SceneCaster:
+    """Backend-independent ray casting against a Scene (see the module docstring)."""
+
+    def __init__(self, scene: Scene, factory: IntersectorFactory):
+        self.scene = scene
+        static = [i for i, o in enumerate(scene.objects) if o.is_static]
+        self._static_index = np.array(static, dtype=np.int32)
+        all_static = [scene.objects[i].asset.vertices_m for i in static]
+        self._offset = (
+            0.5 * (np.min([v.min(0) for v in all_static], 0) + np.max([v.max(0) for v in all_static], 0))
+            if static
+            else np.zeros(3)
+        )
+        self._static = (
+            factory(
+                [
+                    (scene.objects[i].asset.vertices_m - self._offset, scene.objects[i].asset.faces)
+                    for i in static
+                ]
+            )
+            if static
+            else None
+        )
+        self._actors = scene.actor_indices
+        self._actor_intersectors = [
+            factory([(scene.objects[i].asset.vertices_m, scene.objects[i].asset.faces)]) for i in self._actors
+        ]
+        self._triangles = [_Triangles.of(o.asset.vertices_m, o.asset.faces) for o in scene.objects]
+        self._spheres = [scene.objects[i].asset.bounding_sphere for i in self._actors]
+
+    def cast(
+        self, origins_m: Array, directions: Array, times_s: Array | float, max_range_m: Array | float
+    ) -> RayHits:
+        origins_m = np.asarray(origins_m, dtype=np.float64)
+        directions = np.asarray(directions, dtype=np.float64)
+        n = len(origins_m)
+        times = np.broadcast_to(np.asarray(times_s, dtype=np.float64), (n,))
+        tmax = np.broadcast_to(np.asarray(max_range_m, dtype=np.float64), (n,))
+        _check_rays(origins_m, directions, times, tmax)
+        best = np.array(tmax, dtype=np.float64)
+        obj = np.full(n, -1, dtype=np.int32)
+        tri = np.full(n, -1, dtype=np.int32)
+        if n == 0:
+            return RayHits(best, obj, tri, np.zeros((0, 3)), np.zeros(0))
+        if self._static is not None:
+            geom, prim, t = self._static.first_hit(origins_m - self._offset, directions, best)
+            h = geom >= 0
+            obj[h], tri[h], best[h] = self._static_index[geom[h]], prim[h], t[h]
+        if self._actors:
+            self._cast_actors(origins_m, directions, times, best, obj, tri)
+        return self._refine(origins_m, directions, times, tmax, obj, tri)
+
+    def _cast_actors(self, o: Array, d: Array, t: Array, best: Array, obj: Array, tri: Array) -> None:
+        centre = o.mean(axis=0)
+        spread = float(np.sqrt(((o - centre) ** 2).sum(axis=1).max()))
+        t_lo, t_hi = float(t.min()), float(t.max())
+        t_mid, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
+        reach = float(best.max())
+        d32 = d.astype(np.float32)
+        for k, index in enumerate(self._actors):
+            motion = self.scene.objects[index].motion
+            assert motion is not None
+            body_centre, radius = self._spheres[k]
+            speed = float(np.linalg.norm(motion.velocity_mps(np.array([t_lo, t_hi])), axis=1).max())
+            swept = radius + (speed + abs(motion.yaw_rate_radps) * float(np.hypot(*body_centre[:2]))) * half
+            axis = motion.to_world(body_centre[None], np.array([t_mid]))[0] - centre
+            dist = float(np.linalg.norm(axis))
+            bound = swept + spread
+            if dist - bound > reach:
+                continue
+            if dist <= bound:
+                cand = np.arange(len(o))
+            else:
+                cos_half = np.sqrt(1.0 - (bound / dist) ** 2)
+                cand = np.flatnonzero(d32 @ (axis / dist).astype(np.float32) >= np.float32(cos_half) - 1e-6)
+            if len(cand) == 0:
+                continue
+            tc = t[cand]
+            ob = motion.to_body(o[cand], tc)
+            db = motion.rotate_to_body(d[cand], tc)
+            geom, prim, tt = self._actor_intersectors[k].first_hit(ob, db, best[cand])
+            h = geom >= 0
+            sel = cand[h]
+            obj[sel], tri[sel], best[sel] = index, prim[h], tt[h]
+
+    def _refine(self, o: Array, d: Array, t: Array, tmax: Array, obj: Array, tri: Array) -> RayHits:
+        """Exact float64 distances and world normals from the hit triangles' planes."""
+        n = len(o)
+        dist = np.full(n, np.inf)
+        normal = np.zeros((n, 3))
+        for index in np.unique(obj[obj >= 0]):
+            rows = np.flatnonzero(obj == index)
+            scene_obj = self.scene.objects[index]
+            triangles = self._triangles[index]
+            v0, nrm = triangles.v0[tri[rows]], triangles.normal[tri[rows]]
+            if scene_obj.motion is None:
+                ol, dl = o[rows], d[rows]
+            else:
+                ol = scene_obj.motion.to_body(o[rows], t[rows])
+                dl = scene_obj.motion.rotate_to_body(d[rows], t[rows])
+                nrm_world = scene_obj.motion.rotate_to_world(nrm, t[rows])
+            denom = np.einsum("ij,ij->i", dl, nrm)
+            exact = np.einsum("ij,ij->i", v0 - ol, nrm) / np.where(denom != 0, denom, 1.0)
+            dist[rows] = exact
+            normal[rows] = nrm if scene_obj.motion is None else nrm_world
+        hit = obj >= 0
+        # guard: the refined distance must stay within the ray's range (a float32 edge hit can drift)
+        bad = hit & ~((dist > 0) & (dist <= tmax))
+        dist[bad & (dist > tmax)] = np.inf
+        obj = obj.copy()
+        obj[~np.isfinite(dist)] = -1
+        tri = np.where(obj >= 0, tri, -1).astype(np.int32)
+        dist[obj < 0] = np.inf
+        normal[obj < 0] = 0.0
+        facing = np.einsum("ij,ij->i", normal, d)
+        normal[facing > 0] *= -1.0
+        cos_inc = np.clip(np.abs(facing), 0.0, 1.0)
+        cos_inc[obj < 0] = 0.0
+        return RayHits(dist, obj, tri, normal, cos_inc)

@@ -1,0 +1,54 @@
+"""Embree backend: embreex called directly (float32 at the boundary), two threads (it releases the GIL)."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from embreex.mesh_construction import TriangleMesh
+from embreex.rtcore_scene import EmbreeScene
+
+from sim.raycast.base import SceneCaster
+from sim.scene import Scene
+
+Array = np.ndarray
+
+THREADS = 2
+MIN_RAYS_PER_THREAD = 20_000  # below this, a second thread costs more than it saves
+_POOL = ThreadPoolExecutor(max_workers=THREADS)
+
+
+class EmbreeIntersector:
+    """One embree scene of several meshes; geometry ids are the meshes' order."""
+
+    def __init__(self, meshes: Sequence[tuple[Array, Array]]):
+        self._scene = EmbreeScene()
+        for vertices, faces in meshes:
+            TriangleMesh(self._scene, vertices.astype(np.float32), faces.astype(np.int32))
+
+    def _run(self, o: Array, d: Array, tfar: Array) -> dict[str, Array]:
+        return self._scene.run(o, d, dists=tfar, output=1)
+
+    def first_hit(self, origins: Array, directions: Array, tfar: Array) -> tuple[Array, Array, Array]:
+        o = np.ascontiguousarray(origins, dtype=np.float32)
+        d = np.ascontiguousarray(directions, dtype=np.float32)
+        # embree reports hits up to tfar; allow for float32 rounding and let the float64 refinement decide
+        far = np.ascontiguousarray(np.minimum(tfar * (1 + 1e-6) + 1e-4, 3.0e38), dtype=np.float32)
+        n = len(o)
+        if n < 2 * MIN_RAYS_PER_THREAD:
+            parts = [self._run(o, d, far)]
+        else:
+            cuts = np.linspace(0, n, THREADS + 1).astype(int)
+            futures = [_POOL.submit(self._run, o[a:b], d[a:b], far[a:b]) for a, b in itertools.pairwise(cuts)]
+            parts = [f.result() for f in futures]
+        geom = np.concatenate([p["geomID"] for p in parts]).astype(np.int32)
+        prim = np.concatenate([p["primID"] for p in parts]).astype(np.int32)
+        t = np.concatenate([p["tfar"] for p in parts]).astype(np.float64)
+        return geom, prim, t
+
+
+class EmbreeCaster(SceneCaster):
+    def __init__(self, scene: Scene):
+        super().__init__(scene, EmbreeIntersector)

@@ -1,0 +1,210 @@
+"""Sensor rigs: named lidars and radars with `ego_T_sensor` extrinsics and their own timing.
+
+Ego frame: x forward, y left, z up, origin on the ground below the tractor's rear axle. The truck
+occupies about x in (-3.5, 7), |y| < 1.3 (DoGFlow's released code removes that box).
+
+The TruckScenes-like preset uses the dataset's channel names and mounts them plausibly on a tractor
+unit; the exact TruckScenes calibration is not public in this repository, so positions are estimates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from dogflow.errors import InputError
+
+Array = np.ndarray
+
+
+def mount(
+    x: float, y: float, z: float, yaw_deg: float = 0.0, pitch_deg: float = 0.0, roll_deg: float = 0.0
+) -> Array:
+    """(4, 4) ego_T_sensor from a position (m) and yaw-pitch-roll (deg, z-y'-x'' intrinsic)."""
+    cy, sy = np.cos(np.deg2rad(yaw_deg)), np.sin(np.deg2rad(yaw_deg))
+    cp, sp = np.cos(np.deg2rad(pitch_deg)), np.sin(np.deg2rad(pitch_deg))
+    cr, sr = np.cos(np.deg2rad(roll_deg)), np.sin(np.deg2rad(roll_deg))
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    out = np.eye(4)
+    out[:3, :3] = rz @ ry @ rx
+    out[:3, 3] = (x, y, z)
+    return out
+
+
+def pandar64_like_elevations() -> tuple[float, ...]:
+    """64 channel elevations (deg), +15..-25, 0.167 deg spacing in the dense band -6..+2 (Pandar64-like)."""
+    dense = np.linspace(2.0, -6.0, 48)
+    upper = np.linspace(15.0, 2.0, 7)[:-1]
+    lower = np.linspace(-6.0, -25.0, 11)[1:]
+    return tuple(float(e) for e in np.concatenate([upper, dense, lower]))
+
+
+def uniform_elevations(channels: int, top_deg: float, bottom_deg: float) -> tuple[float, ...]:
+    return tuple(float(e) for e in np.linspace(top_deg, bottom_deg, channels))
+
+
+@dataclass(frozen=True)
+class LidarSpec:
+    """A rotating multi-channel lidar; physics parameters with their sources.
+
+    elevations_deg: channel elevation angles. azimuth_columns: firings per revolution (0.2 deg at 10 Hz
+    for a Pandar64 = 1800). rotation_hz: 10 Hz (TruckScenes). The sweep starts `sweep_offset_s` after the
+    frame time at azimuth `start_azimuth_deg` and turns counter-clockwise seen from above (`clockwise` False).
+    azimuth_fov_deg: emitted sector (rays into the own cab are not emitted).
+    range_at_10pct_m: range at which a 10 % Lambertian target at normal incidence is detected with 50 %
+    probability (datasheet figure: Pandar64 200 m, 32-channel near-field units ~ 80-120 m).
+    detection_sigma_db: spread of the detection threshold from signal fluctuation (speckle/shot noise), dB.
+    range_noise_m: range noise floor at high SNR (~2 cm, datasheets); range_noise_threshold_m: at threshold
+    (sigma^2 = floor^2 + at_threshold^2 / (SNR / SNR_threshold), LISA's sigma ~ 1 / sqrt(SNR) scaling).
+    dropout_probability: random lost returns independent of SNR. intensity_speckle: log-normal sigma of
+    the reported intensity. intensity_levels: quantisation of the reported intensity (8-bit, 255 levels).
+    beam_divergence_mrad / aperture_m / wavelength_nm: beam geometry used by the weather models.
+    """
+
+    name: str
+    elevations_deg: tuple[float, ...]
+    azimuth_columns: int
+    rotation_hz: float = 10.0
+    max_range_m: float = 250.0
+    min_range_m: float = 0.5
+    start_azimuth_deg: float = -180.0
+    clockwise: bool = False
+    sweep_offset_s: float = -0.05
+    azimuth_fov_deg: tuple[float, float] = (-180.0, 180.0)
+    range_at_10pct_m: float = 200.0
+    detection_sigma_db: float = 1.0
+    range_noise_m: float = 0.02
+    range_noise_threshold_m: float = 0.05
+    dropout_probability: float = 0.002
+    intensity_speckle: float = 0.1
+    intensity_levels: int = 255
+    beam_divergence_mrad: float = 3.0
+    aperture_m: float = 0.02
+    wavelength_nm: float = 905.0
+
+    def __post_init__(self) -> None:
+        if self.azimuth_columns < 1 or not self.elevations_deg:
+            raise InputError(f"lidar {self.name}: needs >= 1 channel and >= 1 azimuth column")
+        if not 0 < self.min_range_m < self.max_range_m:
+            raise InputError(f"lidar {self.name}: need 0 < min_range_m < max_range_m")
+        if self.rotation_hz <= 0 or self.range_at_10pct_m <= 0:
+            raise InputError(f"lidar {self.name}: rotation_hz and range_at_10pct_m must be > 0")
+
+    @property
+    def sweep_s(self) -> float:
+        return 1.0 / self.rotation_hz
+
+    @property
+    def rays_per_sweep(self) -> int:
+        return len(self.elevations_deg) * self.azimuth_columns
+
+
+@dataclass(frozen=True)
+class MountedLidar:
+    spec: LidarSpec
+    ego_T_sensor: Array
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+
+@dataclass(frozen=True)
+class MountedRadar:
+    """A radar's mounting and timing; its measurement model is configured by the radar simulation."""
+
+    name: str
+    ego_T_sensor: Array
+    rate_hz: float = 20.0
+    phase_s: float = 0.0  # first scan time relative to the scenario start
+
+
+@dataclass(frozen=True)
+class Rig:
+    name: str
+    lidars: tuple[MountedLidar, ...]
+    radars: tuple[MountedRadar, ...] = field(default_factory=tuple)
+    frame_rate_hz: float = 10.0  # reference lidar sweeps per second (frames)
+
+    @property
+    def ego_T_lidar(self) -> Array:
+        return np.stack([m.ego_T_sensor for m in self.lidars])
+
+    @property
+    def ego_T_radar(self) -> Array:
+        return np.stack([m.ego_T_sensor for m in self.radars]) if self.radars else np.eye(4)[None]
+
+    def with_lidar_columns(self, scale: float) -> Rig:
+        """The same rig with azimuth columns scaled (coarser rigs for fast tests)."""
+        lidars = tuple(
+            replace(m, spec=replace(m.spec, azimuth_columns=max(8, int(m.spec.azimuth_columns * scale))))
+            for m in self.lidars
+        )
+        return replace(self, lidars=lidars)
+
+
+def long_range_64(name: str, fov: tuple[float, float] = (-180.0, 180.0)) -> LidarSpec:
+    return LidarSpec(
+        name, pandar64_like_elevations(), 1800, range_at_10pct_m=200.0, max_range_m=250.0, azimuth_fov_deg=fov
+    )
+
+
+def near_field_32(name: str, fov: tuple[float, float] = (-180.0, 180.0)) -> LidarSpec:
+    return LidarSpec(
+        name,
+        uniform_elevations(32, 15.0, -16.0),
+        2000,
+        range_at_10pct_m=80.0,
+        max_range_m=120.0,
+        azimuth_fov_deg=fov,
+        wavelength_nm=905.0,
+    )
+
+
+def truckscenes_rig() -> Rig:
+    """TruckScenes-like rig: 2 long-range 64-channel lidars, 4 near-field 32-channel lidars, 6 radars."""
+    lidars = (
+        MountedLidar(long_range_64("LIDAR_LEFT", (-110.0, 110.0)), mount(5.7, 1.3, 2.9, yaw_deg=70.0)),
+        MountedLidar(long_range_64("LIDAR_RIGHT", (-110.0, 110.0)), mount(5.7, -1.3, 2.9, yaw_deg=-70.0)),
+        MountedLidar(near_field_32("LIDAR_TOP_FRONT", (-100.0, 100.0)), mount(6.1, 0.0, 3.9, pitch_deg=10.0)),
+        MountedLidar(
+            near_field_32("LIDAR_TOP_LEFT", (-100.0, 100.0)),
+            mount(3.5, 1.25, 4.0, yaw_deg=90.0, pitch_deg=10.0),
+        ),
+        MountedLidar(
+            near_field_32("LIDAR_TOP_RIGHT", (-100.0, 100.0)),
+            mount(3.5, -1.25, 4.0, yaw_deg=-90.0, pitch_deg=10.0),
+        ),
+        MountedLidar(near_field_32("LIDAR_REAR", (-100.0, 100.0)), mount(-3.4, 0.0, 1.4, yaw_deg=180.0)),
+    )
+    radars = (
+        MountedRadar("RADAR_RIGHT_BACK", mount(-3.3, -1.3, 0.9, yaw_deg=-150.0), phase_s=0.000),
+        MountedRadar("RADAR_RIGHT_SIDE", mount(3.2, -1.3, 1.0, yaw_deg=-90.0), phase_s=0.008),
+        MountedRadar("RADAR_RIGHT_FRONT", mount(6.2, -1.0, 0.7, yaw_deg=-25.0), phase_s=0.017),
+        MountedRadar("RADAR_LEFT_FRONT", mount(6.2, 1.0, 0.7, yaw_deg=25.0), phase_s=0.025),
+        MountedRadar("RADAR_LEFT_SIDE", mount(3.2, 1.3, 1.0, yaw_deg=90.0), phase_s=0.033),
+        MountedRadar("RADAR_LEFT_BACK", mount(-3.3, 1.3, 0.9, yaw_deg=150.0), phase_s=0.042),
+    )
+    return Rig("truckscenes", lidars, radars)
+
+
+def minimal_rig() -> Rig:
+    """One 64-channel lidar on the roof and one forward radar: small and fast, for tests."""
+    return Rig(
+        "minimal",
+        (MountedLidar(long_range_64("LIDAR_TOP"), mount(1.5, 0.0, 2.0)),),
+        (MountedRadar("RADAR_FRONT", mount(2.5, 0.0, 0.6)),),
+    )
+
+
+RIG_PRESETS = {"truckscenes": truckscenes_rig, "minimal": minimal_rig}
+
+
+def rig_preset(name: str) -> Rig:
+    try:
+        return RIG_PRESETS[name]()
+    except KeyError:
+        raise InputError(f"rig preset {name!r} unknown; allowed: {', '.join(RIG_PRESETS)}") from None

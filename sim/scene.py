@@ -1,0 +1,91 @@
+"""A scene: static world meshes plus moving rigid actors, the ego motion, and the reflective planes.
+
+Static objects hold world-frame vertices; actors hold body-frame vertices and an analytic RigidMotion, so
+every surface point's pose and velocity is exact at any time. Object indices (position in `objects`) are
+what ray casting reports; `instance_id` (1.. for actors, 0 for the static world) and `category` are what
+ground truth reports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dogflow.errors import InputError
+from sim.assets import Asset
+from sim.motion import RigidMotion
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class SceneObject:
+    """A mesh in the scene. `motion` None: static, vertices in the world frame; else body frame."""
+
+    asset: Asset
+    motion: RigidMotion | None = None
+    instance_id: int = 0
+
+    @property
+    def is_static(self) -> bool:
+        return self.motion is None
+
+    @property
+    def category(self) -> int:
+        return self.asset.category
+
+
+@dataclass(frozen=True)
+class ReflectorPlane:
+    """A planar specular reflector (road, guardrail, wall) for radar multipath, world frame.
+
+    point_m: (3,) a point on the plane. normal: (3,) unit normal. `extent` limits the plane to the
+    segment between `start_m` and `end_m` (xy) for vertical reflectors; the road plane is unbounded.
+    """
+
+    kind: str  # "ground", "guardrail", "wall"
+    point_m: tuple[float, float, float]
+    normal: tuple[float, float, float]
+    start_m: tuple[float, float] | None = None
+    end_m: tuple[float, float] | None = None
+    height_m: float = np.inf
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    objects: tuple[SceneObject, ...]
+    ego: RigidMotion
+    reflectors: tuple[ReflectorPlane, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        ids = [o.instance_id for o in self.objects if not o.is_static]
+        if any(i <= 0 for i in ids) or len(set(ids)) != len(ids):
+            raise InputError("scene: actors need distinct instance ids >= 1")
+        if any(o.is_static and o.instance_id != 0 for o in self.objects):
+            raise InputError("scene: static objects have instance id 0")
+
+    @property
+    def instance_ids(self) -> Array:
+        """(K,) int32 instance id by object index (0 for static)."""
+        return np.array([o.instance_id for o in self.objects], dtype=np.int32)
+
+    @property
+    def categories(self) -> Array:
+        """(K,) uint8 AV2 category by object index."""
+        return np.array([o.category for o in self.objects], dtype=np.uint8)
+
+    @property
+    def is_ground(self) -> Array:
+        """(K,) bool: object is drivable ground."""
+        return np.array([o.asset.is_ground for o in self.objects], dtype=bool)
+
+    @property
+    def actor_indices(self) -> list[int]:
+        return [i for i, o in enumerate(self.objects) if not o.is_static]
+
+    def object_of_instance(self, instance_id: int) -> SceneObject:
+        for o in self.objects:
+            if o.instance_id == instance_id and not o.is_static:
+                return o
+        raise KeyError(f"no actor with instance id {instance_id}")
