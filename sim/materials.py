@@ -63,6 +63,11 @@ RADAR_CLASS = np.array([int(m.radar_class) for m in MATERIALS], dtype=np.uint8)
 """(K,) uint8 RadarClass by material index."""
 
 
+def reflectivity_of(material: np.ndarray) -> np.ndarray:
+    """(N,) float64 lidar reflectivity of material indices (N,); 0 where the index is -1 (no hit)."""
+    return np.where(material >= 0, REFLECTIVITY[np.maximum(material, 0)], 0.0)
+
+
 def material_index(name: str) -> int:
     """Index of a material by name; KeyError lists the known names."""
     try:

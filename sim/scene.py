@@ -9,6 +9,7 @@ ground truth reports.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -83,6 +84,18 @@ class Scene:
     @property
     def actor_indices(self) -> list[int]:
         return [i for i, o in enumerate(self.objects) if not o.is_static]
+
+    @cached_property
+    def _material_table(self) -> tuple[Array, Array]:
+        offsets = np.cumsum([0] + [len(o.asset.faces) for o in self.objects])[:-1]
+        return offsets, np.concatenate([o.asset.triangle_material for o in self.objects])
+
+    def hit_material(self, object_index: Array, triangle_index: Array) -> Array:
+        """(N,) material index (into sim.materials.MATERIALS) of hit triangles; -1 where nothing was hit."""
+        offsets, table = self._material_table
+        hit = object_index >= 0
+        flat = offsets[np.where(hit, object_index, 0)] + np.where(hit, triangle_index, 0)
+        return np.where(hit, table[flat].astype(np.int16), np.int16(-1))
 
     def object_of_instance(self, instance_id: int) -> SceneObject:
         for o in self.objects:

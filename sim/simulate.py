@@ -1,7 +1,7 @@
 """Frames from a scene and a rig: every lidar sweeps, every radar scans, exact ground truth attached.
 
-Determinism: frame k draws its noise from np.random.default_rng([seed, k, sensor]), so a frame's content
-does not depend on which frames were simulated before it, on resuming, or on the executor.
+Determinism: frame k draws its noise from np.random.default_rng([seed, k, sensor, stream]), so a frame's
+content does not depend on which frames were simulated before it, on resuming, or on the executor.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 from dogflow.frame import ClutterKind, Frame, LidarScan, LidarTruth, RadarScan
 from sim.groundtruth import lidar_truth
 from sim.lidar import Timing, detect, hard_target_returns, sweep_rays
-from sim.materials import REFLECTIVITY
+from sim.materials import reflectivity_of
 from sim.raycast import make_caster
 from sim.rig import Rig
 from sim.scene import Scene
@@ -58,9 +58,6 @@ class Simulator:
         self.config = config or SimConfig()
         self.start_time_s = start_time_s
         self.caster = make_caster(scene, self.config.backend)
-        offsets = np.cumsum([0] + [len(o.asset.faces) for o in scene.objects])
-        self._material_offset = offsets[:-1]
-        self._material = np.concatenate([o.asset.triangle_material for o in scene.objects])
 
     @property
     def dt_s(self) -> float:
@@ -73,21 +70,18 @@ class Simulator:
     def timestamp_us(t_s: float) -> int:
         return round(t_s * 1e6)
 
-    def rng(self, k: int, sensor: int) -> np.random.Generator:
-        return np.random.default_rng([self.seed, k, sensor])
-
-    def reflectivity(self, object_index: Array, triangle_index: Array) -> Array:
-        """(N,) lidar reflectivity of the hit triangles (0 where nothing was hit)."""
-        hit = object_index >= 0
-        flat = self._material_offset[np.where(hit, object_index, 0)] + np.where(hit, triangle_index, 0)
-        return np.where(hit, REFLECTIVITY[self._material[flat]], 0.0)
+    def rng(self, k: int, sensor: int, stream: int = 0) -> np.random.Generator:
+        """Generator of frame k, sensor index (lidars 0.., radars 100..), and a stream per model."""
+        return np.random.default_rng([self.seed, k, sensor, stream])
 
     def lidar_sweep(self, index: int, frame_time_s: float, rng: np.random.Generator) -> LidarSweep:
         mounted = self.rig.lidars[index]
         spec = mounted.spec
         rays = sweep_rays(mounted, self.scene.ego, frame_time_s, self.config.timing)
         hits = self.caster.cast(rays.origins_m, rays.directions, rays.times_s, spec.max_range_m)
-        returns = hard_target_returns(spec, hits, self.reflectivity(hits.object_index, hits.triangle_index))
+        returns = hard_target_returns(
+            spec, hits, reflectivity_of(self.scene.hit_material(hits.object_index, hits.triangle_index))
+        )
         det = detect(spec, returns, rng)
         d = det.detected
         o, u, t = rays.origins_m[d], rays.directions[d], rays.times_s[d]
