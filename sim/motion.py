@@ -16,31 +16,36 @@ import numpy as np
 Array = np.ndarray
 
 
-def _series_i1(iw: Array, t: Array, terms: int = 24) -> Array:
-    """integral_0^t tau exp(i w tau) d tau by its Taylor series (stable for small |w t|)."""
-    total = np.zeros_like(iw * t)
-    power = np.ones_like(total)
-    factorial = 1.0
+SERIES_BELOW = 1e-2  # |w t| below which I1 uses its Taylor series (the closed form loses digits there)
+
+
+def _i1_series(iw: complex, t: Array, terms: int = 8) -> Array:
+    """I1 = int_0^t s e^{i w s} ds = t^2 sum_k (i w t)^k / (k! (k + 2)), for |w t| < 1e-2."""
+    x = iw * t
+    total = np.zeros_like(x)
+    term = np.ones_like(x)
     for k in range(terms):
         if k:
-            factorial *= k
-            power = power * iw * t
-        total = total + power * t**2 / (factorial * (k + 2))
-    return total
+            term = term * x / k
+        total = total + term / (k + 2)
+    return total * t**2
 
 
-def _integrals(omega: float, t: Array) -> tuple[Array, Array]:
-    """I0 = int_0^t e^{i w s} ds and I1 = int_0^t s e^{i w s} ds, exact and stable for any w."""
+def _integrals(omega: float, t: Array, need_i1: bool) -> tuple[Array, Array | None]:
+    """I0 = int_0^t e^{i w s} ds and (if needed) I1 = int_0^t s e^{i w s} ds, exact and stable for any w."""
     t = np.asarray(t, dtype=np.float64)
+    if omega == 0.0:
+        return t.astype(complex), (0.5 * t * t).astype(complex) if need_i1 else None
     half = 0.5 * omega * t
     i0 = t * np.exp(1j * half) * np.sinc(half / np.pi)
+    if not need_i1:
+        return i0, None
     iw = 1j * omega
-    small = np.abs(omega * t) < 0.5
+    small = np.abs(omega * t) < SERIES_BELOW
     i1 = np.empty_like(i0)
-    i1[small] = _series_i1(np.full(int(small.sum()), iw), t[small])
+    i1[small] = _i1_series(iw, t[small])
     big = ~small
-    if big.any():
-        i1[big] = (t[big] * np.exp(iw * t[big]) - i0[big]) / iw
+    i1[big] = (t[big] * np.exp(iw * t[big]) - i0[big]) / iw
     return i0, i1
 
 
@@ -82,8 +87,9 @@ class RigidMotion:
         """(T, 3) world position of the body origin."""
         t = np.atleast_1d(self._moving_time(t_s))
         vx, vy, vz = self.velocity_body_mps
-        i0, i1 = _integrals(self.yaw_rate_radps, t)
-        xy = np.exp(1j * self.yaw_rad) * ((vx + 1j * vy) * i0 + self.accel_mps2 * i1)
+        i0, i1 = _integrals(self.yaw_rate_radps, t, need_i1=self.accel_mps2 != 0.0)
+        xy = (vx + 1j * vy) * i0 if i1 is None else (vx + 1j * vy) * i0 + self.accel_mps2 * i1
+        xy = np.exp(1j * self.yaw_rad) * xy
         x0, y0, z0 = self.position_m
         return np.column_stack([x0 + xy.real, y0 + xy.imag, z0 + vz * t])
 

@@ -1,0 +1,202 @@
+"""ScenarioSpec -> the simulator's objects: Scene (static world, actors, reflectors), Rig, SimConfig."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dogflow.categories import category_index
+from dogflow.errors import InputError
+from scenarios.spec import ScenarioSpec
+from sim import assets
+from sim.lidar import Timing
+from sim.motion import RigidMotion
+from sim.rig import Rig, rig_preset
+from sim.scene import ReflectorPlane, Scene, SceneObject
+from sim.simulate import SimConfig
+
+TRAILER_OFFSET_M = -8.0  # semi-trailer centre behind the tractor centre (13.6 m trailer, kingpin overlap)
+
+
+@dataclass(frozen=True, eq=False)
+class BuiltScenario:
+    spec: ScenarioSpec
+    scene: Scene
+    rig: Rig
+    config: SimConfig
+
+    @property
+    def frames(self) -> int:
+        return int(self.spec.scenario["frames"])
+
+    @property
+    def seed(self) -> int:
+        return int(self.spec.scenario["seed"])
+
+
+def _actor_motion(a: dict[str, Any], offset_m: float) -> RigidMotion:
+    yaw = math.radians(a["yaw_deg"])
+    x, y = a["position_m"]
+    return RigidMotion(
+        (x + offset_m * math.cos(yaw), y + offset_m * math.sin(yaw), 0.0),
+        yaw,
+        (a["speed_mps"], a["lateral_speed_mps"], 0.0),
+        math.radians(a["yaw_rate_degps"]),
+        a["accel_mps2"],
+    )
+
+
+def _actor_assets(a: dict[str, Any], base_dir: str) -> list[assets.Asset]:
+    kind = a["kind"]
+    if kind == "truck":
+        shift = np.eye(4)
+        shift[0, 3] = TRAILER_OFFSET_M
+        return [assets.tractor(), assets.trailer().transformed(shift)]
+    if kind == "car":
+        return [assets.car(paint=a["paint"])]
+    if kind == "mesh":
+        return [assets.load_mesh(Path(base_dir) / a["mesh"], category_index(a["category"]), a["material"])]
+    return [assets.ACTOR_BUILDERS[kind]()]
+
+
+def _static_objects(spec: ScenarioSpec) -> tuple[list[SceneObject], list[ReflectorPlane]]:
+    road = spec.road
+    objects = [SceneObject(assets.road(road["length_m"], road["width_m"], road["slope"]))]
+    slope = road["slope"]
+    normal = np.array([-slope, 0.0, 1.0]) / math.hypot(slope, 1.0)
+    reflectors = [ReflectorPlane("ground", (0.0, 0.0, 0.0), tuple(normal))]
+    for g in spec.statics["guardrail"]:
+        objects.append(SceneObject(assets.guardrail(g["start_m"], g["end_m"], g["post_spacing_m"])))
+        reflectors.append(_vertical_plane("guardrail", g["start_m"], g["end_m"], 0.75))
+    for w in spec.statics["wall"]:
+        objects.append(SceneObject(assets.wall(w["start_m"], w["end_m"], w["height_m"], w["thickness_m"])))
+        reflectors.append(_vertical_plane("wall", w["start_m"], w["end_m"], w["height_m"]))
+    for b in spec.statics["jersey_barrier"]:
+        objects.append(SceneObject(assets.jersey_barrier(b["start_m"], b["end_m"], b["height_m"])))
+        reflectors.append(_vertical_plane("wall", b["start_m"], b["end_m"], b["height_m"]))
+    objects += [SceneObject(assets.pole(p["position_m"], p["height_m"])) for p in spec.statics["pole"]]
+    objects += [
+        SceneObject(assets.sign(s["position_m"], math.radians(s["facing_deg"]))) for s in spec.statics["sign"]
+    ]
+    objects += [
+        SceneObject(assets.building(b["position_m"], b["size_m"], math.radians(b["yaw_deg"])))
+        for b in spec.statics["building"]
+    ]
+    return objects, reflectors
+
+
+def _vertical_plane(
+    kind: str, start: tuple[float, float], end: tuple[float, float], height: float
+) -> ReflectorPlane:
+    d = np.subtract(end, start)
+    normal = np.array([-d[1], d[0], 0.0]) / np.hypot(*d)
+    return ReflectorPlane(kind, (start[0], start[1], 0.0), tuple(normal), start, end, height)
+
+
+def apply_overrides(
+    obj: Any, overrides: dict[str, Any], path: str, source: str, skip: tuple[str, ...] = ()
+) -> Any:
+    """dataclasses.replace with type checks: keys must be fields; values must match the defaults' types."""
+    if not overrides:
+        return obj
+    names = [f.name for f in dataclasses.fields(obj) if f.name not in skip]
+    typed: dict[str, Any] = {}
+    for key, value in overrides.items():
+        if key not in names:
+            raise InputError(f"{source}: {path}.{key}: unknown key; allowed keys: {', '.join(names)}")
+        current = getattr(obj, key)
+        where = f"{source}: {path}.{key}"
+        if isinstance(current, bool):
+            if not isinstance(value, bool):
+                raise InputError(f"{where}: {value!r} is not true/false")
+        elif isinstance(current, int | float):
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise InputError(f"{where}: {value!r} is not a finite number")
+            if isinstance(current, int) and not isinstance(value, int):
+                raise InputError(f"{where}: {value!r} is not an integer")
+            value = type(current)(value)
+        elif isinstance(current, tuple):
+            if not isinstance(value, list) or len(value) != len(current):
+                raise InputError(f"{where}: {value!r} is not a list of {len(current)} values")
+            value = tuple(float(v) for v in value)
+        elif isinstance(current, str) and not isinstance(value, str):
+            raise InputError(f"{where}: {value!r} is not a string")
+        typed[key] = value
+    try:
+        return dataclasses.replace(obj, **typed)
+    except InputError as exc:
+        raise InputError(f"{source}: {path}: {exc}") from None
+
+
+def _rig(spec: ScenarioSpec) -> Rig:
+    rig = rig_preset(spec.scenario["rig"])
+    lidar = dict(spec.lidar)
+    scale = lidar.pop("azimuth_columns_scale", 1.0)
+    if isinstance(scale, bool) or not isinstance(scale, int | float) or not 0.01 <= scale <= 4:
+        raise InputError(
+            f"{spec.source}: lidar.azimuth_columns_scale: {scale!r} out of range; allowed: [0.01, 4]"
+        )
+    if scale != 1.0:
+        rig = rig.with_lidar_columns(float(scale))
+    if lidar:
+        lidars = tuple(
+            dataclasses.replace(
+                m, spec=apply_overrides(m.spec, lidar, "lidar", spec.source, skip=("name", "elevations_deg"))
+            )
+            for m in rig.lidars
+        )
+        rig = dataclasses.replace(rig, lidars=lidars)
+    return rig
+
+
+def _weather(spec: ScenarioSpec) -> Any:
+    from sim.weather import Weather, weather_preset
+
+    w = dict(spec.weather)
+    preset = w.pop("preset")
+    try:
+        base = weather_preset(preset) if preset else Weather()
+        given = {k: v for k, v in w.items() if v != WEATHER_DEFAULTS[k]}
+        return dataclasses.replace(base, **given)
+    except InputError as exc:
+        raise InputError(f"{spec.source}: weather: {exc}") from None
+
+
+WEATHER_DEFAULTS = {"fog_visibility_m": math.inf, "rain_rate_mmph": 0.0, "snowfall_rate_mmph": 0.0}
+
+
+def build(spec: ScenarioSpec) -> BuiltScenario:
+    objects, reflectors = _static_objects(spec)
+    instance = 1
+    for a in spec.actors:
+        for copy in range(a["repeat"]):
+            for asset in _actor_assets(a, spec.base_dir):
+                objects.append(SceneObject(asset, _actor_motion(a, copy * a["spacing_m"]), instance))
+                instance += 1
+    e = spec.ego
+    ego = RigidMotion(
+        (e["x_m"], e["y_m"], 0.0),
+        math.radians(e["yaw_deg"]),
+        (e["speed_mps"], 0.0, 0.0),
+        math.radians(e["yaw_rate_degps"]),
+        e["accel_mps2"],
+    )
+    sim_cfg = spec.simulation
+    fields = {f.name for f in dataclasses.fields(SimConfig)}
+    extra: dict[str, Any] = {}
+    if "weather" in fields:
+        extra["weather"] = _weather(spec)
+    if "radar" in fields:
+        extra["radar"] = apply_overrides(SimConfig().radar, spec.radar, "radar", spec.source)  # type: ignore[attr-defined]
+    config = SimConfig(
+        timing=Timing(sim_cfg["timing"]),
+        backend=sim_cfg["backend"],
+        clutter_flow_valid=sim_cfg["clutter_flow_valid"],
+        **extra,
+    )
+    return BuiltScenario(spec, Scene(tuple(objects), ego, tuple(reflectors)), _rig(spec), config)

@@ -1,0 +1,70 @@
+"""`testbed`: the one command-line entry point. Heavy imports happen inside the subcommands.
+
+User errors (bad scenario, missing file, bad values) print one line `testbed: error: ...` and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from dogflow import __version__
+from dogflow.errors import InputError
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from scenarios.build import build
+    from scenarios.simulate_run import simulate_to_h5
+    from scenarios.spec import load_scenario
+
+    spec = load_scenario(args.scenario).with_overrides(frames=args.frames, seed=args.seed)
+    summary = simulate_to_h5(build(spec), Path(args.out), progress=not args.quiet)
+    print(summary.text())
+    return 0
+
+
+def _scenarios(args: argparse.Namespace) -> int:
+    from scenarios.spec import LIBRARY, library_names, load_scenario
+
+    for name in library_names():
+        spec = load_scenario(LIBRARY / f"{name}.toml")
+        print(f"{name:28s} {spec.scenario['description']}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="testbed", description=__doc__.splitlines()[0] if __doc__ else None)
+    p.add_argument("--version", action="version", version=f"testbed {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("simulate", help="simulate a scenario into an OpenSceneFlow-layout h5 file")
+    s.add_argument("scenario", help="scenario TOML file, or the name of a library scenario")
+    s.add_argument("--out", default="out", help="output folder (default: out)")
+    s.add_argument("--frames", type=int, help="override the scenario's frame count")
+    s.add_argument("--seed", type=int, help="override the scenario's seed")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=_simulate)
+
+    ls = sub.add_parser("scenarios", help="list the library scenarios")
+    ls.set_defaults(func=_scenarios)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except InputError as exc:
+        print(f"testbed: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(
+            "testbed: interrupted; partial output kept for resuming (rerun the same command)", file=sys.stderr
+        )
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

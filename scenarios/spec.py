@@ -1,0 +1,262 @@
+"""Scenario files (TOML, stdlib tomllib) validated into a ScenarioSpec with strict, one-line errors.
+
+Sections (every key documented in docs/scenarios.md):
+  [scenario]  name, description, frames, seed, rig, start_time_s
+  [ego]       x_m, y_m, yaw_deg, speed_mps, yaw_rate_degps, accel_mps2
+  [road]      length_m, width_m, slope
+  [[guardrail]] [[wall]] [[jersey_barrier]] [[pole]] [[sign]] [[building]]   static world
+  [[actor]]   kind, position_m, yaw_deg, speed_mps, lateral_speed_mps, yaw_rate_degps, accel_mps2,
+              repeat, spacing_m, paint, mesh, category, material
+  [weather]   preset, fog_visibility_m, rain_rate_mmph, snowfall_rate_mmph
+  [simulation] timing, backend, clutter_flow_valid
+  [lidar]     overrides of every lidar's LidarSpec (e.g. azimuth_columns_scale, dropout_probability)
+  [radar]     overrides of the radar model's RadarConfig
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dogflow.categories import AV2
+from dogflow.errors import InputError
+from scenarios.schema import Field, Table, check_array_of_tables, required
+from sim.materials import MATERIAL_INDEX
+from sim.rig import RIG_PRESETS
+
+ACTOR_KINDS = (
+    "car",
+    "van",
+    "truck",
+    "tractor",
+    "trailer",
+    "box_truck",
+    "bus",
+    "pedestrian",
+    "cyclist",
+    "motorcycle",
+    "mesh",
+)
+TIMINGS = ("instant", "raw", "deskewed")
+MATERIALS = tuple(MATERIAL_INDEX)
+
+SCENARIO = Table(
+    {
+        "name": required("str", doc="scenario name; names the output file"),
+        "description": Field("str", ""),
+        "frames": Field("int", 10, lo=2, hi=100_000, doc="lidar frames (10 Hz)"),
+        "seed": Field("int", 0, lo=0, hi=2**63 - 1),
+        "rig": Field("str", "truckscenes", choices=tuple(RIG_PRESETS)),
+        "start_time_s": Field("float", 0.0, lo=0.0, hi=1e6),
+    }
+)
+EGO = Table(
+    {
+        "x_m": Field("float", 0.0),
+        "y_m": Field("float", 0.0),
+        "yaw_deg": Field("float", 0.0, lo=-360, hi=360),
+        "speed_mps": Field("float", 0.0, lo=0.0, hi=60.0),
+        "yaw_rate_degps": Field("float", 0.0, lo=-90, hi=90),
+        "accel_mps2": Field("float", 0.0, lo=-10, hi=5),
+    }
+)
+ROAD = Table(
+    {
+        "length_m": Field("float", 1000.0, lo=10, hi=20_000),
+        "width_m": Field("float", 40.0, lo=3, hi=2_000),
+        "slope": Field("float", 0.0, lo=-0.15, hi=0.15, doc="rise over run along x"),
+    }
+)
+LINE = {"start_m": required("xy"), "end_m": required("xy")}
+GUARDRAIL = Table({**LINE, "post_spacing_m": Field("float", 2.0, lo=0.5, hi=10)})
+WALL = Table(
+    {
+        **LINE,
+        "height_m": Field("float", 3.0, lo=0.3, hi=30),
+        "thickness_m": Field("float", 0.3, lo=0.05, hi=3),
+    }
+)
+BARRIER = Table({**LINE, "height_m": Field("float", 0.81, lo=0.3, hi=2)})
+POLE = Table({"position_m": required("xy"), "height_m": Field("float", 8.0, lo=0.5, hi=40)})
+SIGN = Table({"position_m": required("xy"), "facing_deg": Field("float", 180.0, lo=-360, hi=360)})
+BUILDING = Table(
+    {"position_m": required("xy"), "size_m": required("xyz"), "yaw_deg": Field("float", 0.0, lo=-360, hi=360)}
+)
+ACTOR = Table(
+    {
+        "kind": required("str", choices=ACTOR_KINDS),
+        "position_m": required("xy"),
+        "yaw_deg": Field("float", 0.0, lo=-360, hi=360),
+        "speed_mps": Field("float", 0.0, lo=0.0, hi=60.0, doc="forward speed in the body frame"),
+        "lateral_speed_mps": Field("float", 0.0, lo=-10, hi=10),
+        "yaw_rate_degps": Field("float", 0.0, lo=-90, hi=90),
+        "accel_mps2": Field("float", 0.0, lo=-10, hi=5),
+        "repeat": Field("int", 1, lo=1, hi=100, doc="copies placed along the heading, `spacing_m` apart"),
+        "spacing_m": Field("float", 25.0, lo=1, hi=1000),
+        "paint": Field("str", "car_paint", choices=("car_paint", "dark_paint", "white_paint")),
+        "mesh": Field("str", "", doc="mesh file for kind = 'mesh' (relative to the scenario file)"),
+        "category": Field("str", "REGULAR_VEHICLE", choices=tuple(c.name for c in AV2)),
+        "material": Field("str", "car_paint", choices=MATERIALS),
+    }
+)
+WEATHER = Table(
+    {
+        "preset": Field("str", ""),
+        "fog_visibility_m": Field("float", math.inf, lo=10, hi=math.inf, doc="meteorological optical range"),
+        "rain_rate_mmph": Field("float", 0.0, lo=0.0, hi=300.0),
+        "snowfall_rate_mmph": Field("float", 0.0, lo=0.0, hi=10.0, doc="water equivalent"),
+    }
+)
+SIMULATION = Table(
+    {
+        "timing": Field("str", "raw", choices=TIMINGS),
+        "backend": Field("str", "embree", choices=("embree", "trimesh")),
+        "clutter_flow_valid": Field("bool", True),
+    }
+)
+TOP_LEVEL = (
+    "scenario", "ego", "road", "guardrail", "wall", "jersey_barrier", "pole", "sign", "building", "actor",
+    "weather", "simulation", "lidar", "radar",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """A validated scenario: plain values, every default filled in."""
+
+    source: str
+    scenario: dict[str, Any]
+    ego: dict[str, Any]
+    road: dict[str, Any]
+    statics: dict[str, list[dict[str, Any]]]
+    actors: list[dict[str, Any]]
+    weather: dict[str, Any]
+    simulation: dict[str, Any]
+    lidar: dict[str, Any] = field(default_factory=dict)
+    radar: dict[str, Any] = field(default_factory=dict)
+    base_dir: str = "."
+
+    @property
+    def name(self) -> str:
+        return str(self.scenario["name"])
+
+    def with_overrides(self, frames: int | None = None, seed: int | None = None) -> ScenarioSpec:
+        scenario = dict(self.scenario)
+        if frames is not None:
+            scenario["frames"] = _check_override("frames", frames, SCENARIO.fields["frames"])
+        if seed is not None:
+            scenario["seed"] = _check_override("seed", seed, SCENARIO.fields["seed"])
+        return ScenarioSpec(**{**self.__dict__, "scenario": scenario})
+
+    def as_toml_dict(self) -> dict[str, Any]:
+        """The resolved scenario as TOML-ready tables (what `testbed simulate` writes next to its output)."""
+        out: dict[str, Any] = {"scenario": self.scenario, "ego": self.ego, "road": self.road}
+        for kind, items in self.statics.items():
+            if items:
+                out[kind] = items
+        out["actor"] = self.actors
+        out["weather"] = self.weather
+        out["simulation"] = self.simulation
+        if self.lidar:
+            out["lidar"] = self.lidar
+        if self.radar:
+            out["radar"] = self.radar
+        return out
+
+
+def _check_override(name: str, value: int, spec: Field) -> int:
+    if not spec.lo <= value <= spec.hi:
+        raise InputError(f"--{name}: {value} is out of range; allowed: {spec.allowed()}")
+    return value
+
+
+STATIC_TABLES = {
+    "guardrail": GUARDRAIL, "wall": WALL, "jersey_barrier": BARRIER, "pole": POLE, "sign": SIGN,
+    "building": BUILDING,
+}  # fmt: skip
+
+
+def parse_scenario(data: dict[str, Any], source: str, base_dir: str = ".") -> ScenarioSpec:
+    """Validate a parsed TOML document into a ScenarioSpec."""
+    unknown = sorted(set(data) - set(TOP_LEVEL))
+    if unknown:
+        raise InputError(f"{source}: {unknown[0]}: unknown section; allowed: {', '.join(TOP_LEVEL)}")
+    if "scenario" not in data:
+        raise InputError(f'{source}: scenario: missing section [scenario] (needs at least name = "...")')
+    statics = {
+        kind: [
+            table.validate(item, f"{kind}[{i}]", source)
+            for i, item in enumerate(check_array_of_tables(data.get(kind), kind, source))
+        ]
+        for kind, table in STATIC_TABLES.items()
+    }
+    for kind, items in statics.items():
+        for i, item in enumerate(items):
+            if "start_m" in item and item["start_m"] == item["end_m"]:
+                raise InputError(
+                    f"{source}: {kind}[{i}]: start_m equals end_m; a line needs two distinct points"
+                )
+    actors = [
+        ACTOR.validate(a, f"actor[{i}]", source)
+        for i, a in enumerate(check_array_of_tables(data.get("actor"), "actor", source))
+    ]
+    for i, actor in enumerate(actors):
+        if actor["kind"] == "mesh":
+            if not actor["mesh"]:
+                raise InputError(f"{source}: actor[{i}].mesh: missing; kind = 'mesh' needs a mesh file path")
+            path = Path(base_dir) / actor["mesh"]
+            if not path.is_file():
+                raise InputError(f"{source}: actor[{i}].mesh: file {path} does not exist")
+    weather = WEATHER.validate(data.get("weather", {}), "weather", source)
+    _check_generic_overrides(data.get("lidar", {}), "lidar", source)
+    _check_generic_overrides(data.get("radar", {}), "radar", source)
+    return ScenarioSpec(
+        source=source,
+        scenario=SCENARIO.validate(data["scenario"], "scenario", source),
+        ego=EGO.validate(data.get("ego", {}), "ego", source),
+        road=ROAD.validate(data.get("road", {}), "road", source),
+        statics=statics,
+        actors=actors,
+        weather=weather,
+        simulation=SIMULATION.validate(data.get("simulation", {}), "simulation", source),
+        lidar=dict(data.get("lidar", {})),
+        radar=dict(data.get("radar", {})),
+        base_dir=base_dir,
+    )
+
+
+def _check_generic_overrides(raw: Any, path: str, source: str) -> None:
+    if not isinstance(raw, dict):
+        raise InputError(f"{source}: {path}: expected a table of overrides, got {type(raw).__name__}")
+
+
+def load_scenario(path: str | Path) -> ScenarioSpec:
+    """Read and validate a scenario file; a name without a path picks one from scenarios/library/."""
+    p = resolve_scenario_path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{p}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: not a UTF-8 text file") from None
+    return parse_scenario(data, str(p), str(p.parent))
+
+
+LIBRARY = Path(__file__).parent / "library"
+
+
+def library_names() -> list[str]:
+    return sorted(p.stem for p in LIBRARY.glob("*.toml"))
+
+
+def resolve_scenario_path(path: str | Path) -> Path:
+    p = Path(path)
+    if p.is_file():
+        return p
+    candidate = LIBRARY / f"{p.name}.toml" if p.suffix == "" else LIBRARY / p.name
+    if p.parent == Path(".") and candidate.is_file():
+        return candidate
+    raise InputError(f"{p}: no such scenario file; library scenarios: {', '.join(library_names())}")

@@ -1,0 +1,39 @@
+"""Minimal TOML writer for resolved scenarios (tables, arrays of tables, scalars, flat arrays)."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string is a valid TOML basic string
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _table(d: dict[str, Any]) -> list[str]:
+    return [f"{k} = {_value(v)}" for k, v in d.items()]
+
+
+def dumps(doc: dict[str, Any]) -> str:
+    """TOML text of `doc`: top-level keys map to tables (dict) or arrays of tables (list of dict)."""
+    lines: list[str] = []
+    for name, body in doc.items():
+        if isinstance(body, dict):
+            lines += [f"[{name}]", *_table(body), ""]
+        else:
+            for item in body:
+                lines += [f"[[{name}]]", *_table(item), ""]
+    return "\n".join(lines)
