@@ -146,20 +146,24 @@ class Detections:
 
 
 def detect(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detections:
-    """Threshold with fluctuation, random dropouts, range noise and intensity speckle; fixed draw order."""
+    """Threshold with fluctuation, random dropouts, range noise and intensity speckle.
+
+    Random numbers are drawn only for rays with a return in range, in ray order: deterministic per input.
+    """
     n = len(returns.range_m)
-    with np.errstate(divide="ignore"):
-        margin_db = 10.0 * np.log10(returns.power_ratio)
-    fluctuation = rng.standard_normal(n) * spec.detection_sigma_db
-    dropout = rng.random(n) < spec.dropout_probability
-    detected = (margin_db + fluctuation > 0) & ~dropout & (returns.range_m <= spec.max_range_m)
-    noise = rng.standard_normal(n)
-    speckle = rng.standard_normal(n)
-    ratio = returns.power_ratio[detected]
+    candidates = np.flatnonzero((returns.power_ratio > 0) & (returns.range_m <= spec.max_range_m))
+    ratio = returns.power_ratio[candidates]
+    draws = rng.standard_normal((3, len(candidates)))
+    dropout = rng.random(len(candidates)) < spec.dropout_probability
+    margin_db = 10.0 * np.log10(ratio)
+    keep = (margin_db + spec.detection_sigma_db * draws[0] > 0) & ~dropout
+    rows, ratio = candidates[keep], ratio[keep]
     sigma = np.sqrt(spec.range_noise_m**2 + spec.range_noise_threshold_m**2 / ratio)
-    measured = returns.range_m[detected] + sigma * noise[detected]
+    measured = returns.range_m[rows] + sigma * draws[1, keep]
     s = spec.intensity_speckle
-    raw = returns.intensity[detected] * np.exp(s * speckle[detected] - 0.5 * s * s)
+    raw = returns.intensity[rows] * np.exp(s * draws[2, keep] - 0.5 * s * s)
     levels = spec.intensity_levels
     reported = np.round(np.clip(raw, 0.0, 1.0) * levels) / levels
+    detected = np.zeros(n, bool)
+    detected[rows] = True
     return Detections(detected, np.maximum(measured, spec.min_range_m), reported.astype(np.float32))

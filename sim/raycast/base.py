@@ -22,6 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from dogflow.errors import InputError
+from sim.motion import RigidMotion
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -94,6 +95,44 @@ def _check_rays(origins_m: Array, directions: Array, times_s: Array, max_range_m
         raise InputError("ray directions must be unit vectors")
 
 
+def _time_groups(t: Array) -> tuple[Array, Array]:
+    """Distinct ray times (G,) and each ray's group (N,); O(N) for sorted times (a lidar sweep)."""
+    if len(t) > 1 and bool(np.all(t[1:] >= t[:-1])):
+        change = t[1:] != t[:-1]
+        group = np.concatenate([[0], np.cumsum(change)])
+        return t[np.concatenate([[True], change])], group
+    times, group = np.unique(t, return_inverse=True)
+    return times, group
+
+
+@dataclass(frozen=True, eq=False)
+class _Poses:
+    """An actor's heading and centre at G distinct times; rays address them by group index."""
+
+    cos: Array  # (G,)
+    sin: Array  # (G,)
+    centre: Array  # (G, 3)
+
+    @staticmethod
+    def of(motion: RigidMotion, times: Array) -> _Poses:
+        psi = motion.heading_rad(times)
+        return _Poses(np.cos(psi), np.sin(psi), motion.center_m(times))
+
+    def rotate_to_body(self, v: Array, g: Array) -> Array:
+        c, s = self.cos[g], self.sin[g]
+        return np.column_stack([c * v[:, 0] + s * v[:, 1], c * v[:, 1] - s * v[:, 0], v[:, 2]])
+
+    def to_body(self, p: Array, g: Array) -> Array:
+        return self.rotate_to_body(p - self.centre[g], g)
+
+    def rotate_to_world(self, v: Array, g: Array) -> Array:
+        c, s = self.cos[g], self.sin[g]
+        return np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]])
+
+    def to_world(self, p: Array, g: Array) -> Array:
+        return self.rotate_to_world(p, g) + self.centre[g]
+
+
 class SceneCaster:
     """Backend-independent ray casting against a Scene (see the module docstring)."""
 
@@ -121,7 +160,11 @@ class SceneCaster:
         self._actor_intersectors = [
             factory([(scene.objects[i].asset.vertices_m, scene.objects[i].asset.faces)]) for i in self._actors
         ]
-        self._triangles = [_Triangles.of(o.asset.vertices_m, o.asset.faces) for o in scene.objects]
+        triangles = [_Triangles.of(o.asset.vertices_m, o.asset.faces) for o in scene.objects]
+        self._flat_offset = np.cumsum([0] + [len(tr.v0) for tr in triangles])[:-1]
+        self._flat_v0 = np.concatenate([tr.v0 for tr in triangles])
+        self._flat_normal = np.concatenate([tr.normal for tr in triangles])
+        self._is_actor = np.array([not o.is_static for o in scene.objects])
         self._spheres = [scene.objects[i].asset.bounding_sphere for i in self._actors]
 
     def cast(
@@ -142,17 +185,20 @@ class SceneCaster:
             geom, prim, t = self._static.first_hit(origins_m - self._offset, directions, best)
             h = geom >= 0
             obj[h], tri[h], best[h] = self._static_index[geom[h]], prim[h], t[h]
-        if self._actors:
-            self._cast_actors(origins_m, directions, times, best, obj, tri)
-        return self._refine(origins_m, directions, times, tmax, obj, tri)
+        poses = self._cast_actors(origins_m, directions, times, best, obj, tri) if self._actors else {}
+        return self._refine(origins_m, directions, tmax, obj, tri, best, poses)
 
-    def _cast_actors(self, o: Array, d: Array, t: Array, best: Array, obj: Array, tri: Array) -> None:
+    def _cast_actors(
+        self, o: Array, d: Array, t: Array, best: Array, obj: Array, tri: Array
+    ) -> dict[int, tuple[_Poses, Array]]:
+        """Cast the rays that may reach each actor in its body frame; returns the actors' poses used."""
         centre = o.mean(axis=0)
         spread = float(np.sqrt(((o - centre) ** 2).sum(axis=1).max()))
-        t_lo, t_hi = float(t.min()), float(t.max())
+        times, group = _time_groups(t)
+        t_lo, t_hi = float(times[0]), float(times[-1])
         t_mid, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
         reach = float(best.max())
-        d32 = d.astype(np.float32)
+        axes, bounds, keep = [], [], []
         for k, index in enumerate(self._actors):
             motion = self.scene.objects[index].motion
             assert motion is not None
@@ -160,56 +206,78 @@ class SceneCaster:
             speed = float(np.linalg.norm(motion.velocity_mps(np.array([t_lo, t_hi])), axis=1).max())
             swept = radius + (speed + abs(motion.yaw_rate_radps) * float(np.hypot(*body_centre[:2]))) * half
             axis = motion.to_world(body_centre[None], np.array([t_mid]))[0] - centre
-            dist = float(np.linalg.norm(axis))
             bound = swept + spread
-            if dist - bound > reach:
-                continue
-            if dist <= bound:
+            if np.linalg.norm(axis) - bound <= reach:
+                axes.append(axis)
+                bounds.append(bound)
+                keep.append(k)
+        poses: dict[int, tuple[_Poses, Array]] = {}
+        if not keep:
+            return poses
+        axes_a = np.array(axes)
+        dist = np.linalg.norm(axes_a, axis=1)
+        bounds_a = np.array(bounds)
+        inside = dist <= bounds_a
+        cos_half = np.sqrt(1.0 - np.minimum(bounds_a / dist, 1.0) ** 2)
+        # one float32 matrix product for every actor's cone test: (A, 3) @ (3, N)
+        cosines = (axes_a / dist[:, None]).astype(np.float32) @ d.astype(np.float32).T
+        for row, k in enumerate(keep):
+            index = self._actors[k]
+            if inside[row]:
                 cand = np.arange(len(o))
             else:
-                cos_half = np.sqrt(1.0 - (bound / dist) ** 2)
-                cand = np.flatnonzero(d32 @ (axis / dist).astype(np.float32) >= np.float32(cos_half) - 1e-6)
+                cand = np.flatnonzero(cosines[row] >= np.float32(cos_half[row] - 1e-6))
             if len(cand) == 0:
                 continue
-            tc = t[cand]
-            ob = motion.to_body(o[cand], tc)
-            db = motion.rotate_to_body(d[cand], tc)
-            geom, prim, tt = self._actor_intersectors[k].first_hit(ob, db, best[cand])
+            motion = self.scene.objects[index].motion
+            assert motion is not None
+            pose = _Poses.of(motion, times)
+            g = group[cand]
+            geom, prim, tt = self._actor_intersectors[k].first_hit(
+                pose.to_body(o[cand], g), pose.rotate_to_body(d[cand], g), best[cand]
+            )
             h = geom >= 0
             sel = cand[h]
             obj[sel], tri[sel], best[sel] = index, prim[h], tt[h]
+            poses[index] = (pose, group)
+        return poses
 
-    def _refine(self, o: Array, d: Array, t: Array, tmax: Array, obj: Array, tri: Array) -> RayHits:
-        """Exact float64 distances and world normals from the hit triangles' planes."""
+    def _refine(
+        self,
+        o: Array,
+        d: Array,
+        tmax: Array,
+        obj: Array,
+        tri: Array,
+        t_backend: Array,
+        poses: dict[int, tuple[_Poses, Array]],
+    ) -> RayHits:
+        """Exact float64 distances and world normals from the hit triangles' planes (one gather for all)."""
         n = len(o)
+        rows = np.flatnonzero(obj >= 0)
+        flat = self._flat_offset[obj[rows]] + tri[rows]
+        v0, nrm = self._flat_v0[flat], self._flat_normal[flat]
+        for index in np.unique(obj[rows][self._is_actor[obj[rows]]]):
+            sel = np.flatnonzero(obj[rows] == index)
+            pose, group = poses[int(index)]
+            g = group[rows[sel]]
+            v0[sel] = pose.to_world(v0[sel], g)
+            nrm[sel] = pose.rotate_to_world(nrm[sel], g)
+        dr = d[rows]
+        denom = np.einsum("ij,ij->i", dr, nrm)
+        grazing = np.abs(denom) < 1e-9
+        exact = np.einsum("ij,ij->i", v0 - o[rows], nrm) / np.where(grazing, 1.0, denom)
+        exact = np.where(grazing, t_backend[rows], exact)
+        keep = (exact > 0) & (exact <= tmax[rows])  # a float32 hit on the range limit can land just beyond
+        rows, exact, nrm, denom = rows[keep], exact[keep], nrm[keep], denom[keep]
         dist = np.full(n, np.inf)
+        dist[rows] = exact
+        out_obj = np.full(n, -1, dtype=np.int32)
+        out_obj[rows] = obj[rows]
+        out_tri = np.full(n, -1, dtype=np.int32)
+        out_tri[rows] = tri[rows]
         normal = np.zeros((n, 3))
-        for index in np.unique(obj[obj >= 0]):
-            rows = np.flatnonzero(obj == index)
-            scene_obj = self.scene.objects[index]
-            triangles = self._triangles[index]
-            v0, nrm = triangles.v0[tri[rows]], triangles.normal[tri[rows]]
-            if scene_obj.motion is None:
-                ol, dl = o[rows], d[rows]
-            else:
-                ol = scene_obj.motion.to_body(o[rows], t[rows])
-                dl = scene_obj.motion.rotate_to_body(d[rows], t[rows])
-                nrm_world = scene_obj.motion.rotate_to_world(nrm, t[rows])
-            denom = np.einsum("ij,ij->i", dl, nrm)
-            exact = np.einsum("ij,ij->i", v0 - ol, nrm) / np.where(denom != 0, denom, 1.0)
-            dist[rows] = exact
-            normal[rows] = nrm if scene_obj.motion is None else nrm_world
-        hit = obj >= 0
-        # guard: the refined distance must stay within the ray's range (a float32 edge hit can drift)
-        bad = hit & ~((dist > 0) & (dist <= tmax))
-        dist[bad & (dist > tmax)] = np.inf
-        obj = obj.copy()
-        obj[~np.isfinite(dist)] = -1
-        tri = np.where(obj >= 0, tri, -1).astype(np.int32)
-        dist[obj < 0] = np.inf
-        normal[obj < 0] = 0.0
-        facing = np.einsum("ij,ij->i", normal, d)
-        normal[facing > 0] *= -1.0
-        cos_inc = np.clip(np.abs(facing), 0.0, 1.0)
-        cos_inc[obj < 0] = 0.0
-        return RayHits(dist, obj, tri, normal, cos_inc)
+        normal[rows] = np.where((denom > 0)[:, None], -nrm, nrm)  # face the ray
+        cos_inc = np.zeros(n)
+        cos_inc[rows] = np.minimum(np.abs(denom), 1.0)
+        return RayHits(dist, out_obj, out_tri, normal, cos_inc)

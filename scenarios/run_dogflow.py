@@ -1,0 +1,272 @@
+"""The runner behind `testbed run`: DoGFlow on every frame pair, flow + stage metrics, outputs.
+
+`run_frames` runs the pipeline on each pair of consecutive frames (the last frame has no next and gets no
+estimate), accumulates the flow metrics (where lidar truth exists) and the stage metrics (radar-truth ones
+reported missing on real data), and writes CSV/JSON (temp file + os.replace) and, given an h5 path, the
+estimates back into that file with `dogflow.h5io.add_datasets` (`dogflow`, `pc_cluster_label`,
+`pc_dynamic_mask`, as the released code does).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dogflow.config import DoGFlowConfig, preset
+from dogflow.errors import InputError
+from dogflow.frame import Frame, FramePair
+from dogflow.metrics import EvalConfig, FlowMetrics, MetricRow
+from dogflow.pipeline import FlowEstimate, StageTimer, estimate_flow
+from dogflow.stage_metrics import StageMetrics
+
+ROW_FIELDS = ("stage", "metric", "cls", "motion", "range_bin", "count", "value")
+
+
+@dataclass
+class RunResult:
+    """What one run produced. flow_rows / stage_rows: long-form metrics (empty flow rows without truth).
+    stage_seconds: mean wall time per stage over pairs. outputs: per frame group name, the arrays written
+    to the h5 (float32 flow incl. ego motion, int32 cluster label (+1, 0 = noise/unclustered), bool mask)."""
+
+    config: DoGFlowConfig
+    n_frames: int
+    n_pairs: int
+    flow_rows: list[MetricRow]
+    stage_rows: list[MetricRow]
+    stage_seconds: dict[str, float]
+    seconds_per_pair: list[float]
+    outputs: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    written: list[Path] = field(default_factory=list)
+
+
+def h5_outputs(est: FlowEstimate) -> dict[str, np.ndarray]:
+    """The datasets the released code writes per frame: `dogflow` (N, 3) float32 flow incl. ego motion,
+    `pc_cluster_label` (N,) int32 lidar cluster + 1 (0 = noise or not clustered), `pc_dynamic_mask` (N,) bool."""
+    return {
+        "dogflow": est.flow_m.astype(np.float32),
+        "pc_cluster_label": np.where(est.cluster_label >= 0, est.cluster_label + 1, 0).astype(np.int32),
+        "pc_dynamic_mask": est.lidar_dynamic.astype(bool),
+    }
+
+
+def run_frames(
+    frames: list[Frame],
+    preset_name: str = "paper",
+    out_dir: Path | None = None,
+    h5_path: Path | None = None,
+    *,
+    config: DoGFlowConfig | None = None,
+    eval_config: EvalConfig | None = None,
+    progress: bool = True,
+) -> RunResult:
+    """Run DoGFlow on every consecutive pair of `frames` (time order).
+
+    preset_name: 'paper' | 'released' (ignored when `config` is given). out_dir: where to write
+    flow_metrics.csv, stage_metrics.csv, metrics.json (None = write nothing). h5_path: the scene file the
+    frames came from; the estimates are added to its frame groups (named by timestamp_us).
+    """
+    cfg = config if config is not None else preset(preset_name)
+    if len(frames) < 2:
+        raise InputError(f"run: {len(frames)} frame(s); DoGFlow needs at least two consecutive frames")
+    stamps = [f.timestamp_us for f in frames]
+    if any(b <= a for a, b in zip(stamps, stamps[1:], strict=False)):
+        raise InputError("run: frame timestamps must be strictly increasing")
+    flow_metrics = FlowMetrics(eval_config or EvalConfig())
+    stage_metrics = StageMetrics()
+    timer = StageTimer()
+    per_pair: list[float] = []
+    outputs: dict[str, dict[str, np.ndarray]] = {}
+    has_truth = False
+    pairs = range(len(frames) - 1)
+    bar = _progress(pairs, progress)
+    for i in bar:
+        cur, nxt = frames[i], frames[i + 1]
+        start = time.perf_counter()
+        est = estimate_flow(FramePair(cur, nxt), cfg, timer)
+        per_pair.append(time.perf_counter() - start)
+        outputs[str(int(cur.timestamp_us))] = h5_outputs(est)
+        if cur.truth is not None:
+            has_truth = True
+            tr = cur.truth
+            flow_metrics.add(
+                cur.lidar.points_m,
+                est.flow_m,
+                tr.flow_m,
+                est.ego_motion,
+                tr.flow_is_valid & ~tr.is_ground,
+                tr.category,
+                est.dt_s,
+            )
+        stage_metrics.add(est, cur)
+    n_pairs = len(frames) - 1
+    result = RunResult(
+        cfg,
+        len(frames),
+        n_pairs,
+        flow_metrics.rows() if has_truth else [],
+        stage_metrics.rows(),
+        {k: v / n_pairs for k, v in timer.seconds.items()},
+        per_pair,
+        outputs,
+    )
+    if out_dir is not None:
+        result.written += write_outputs(result, Path(out_dir))
+    if h5_path is not None:
+        from dogflow.h5io import add_datasets
+
+        add_datasets(h5_path, outputs)
+        result.written.append(Path(h5_path))
+    return result
+
+
+def run_h5(path: Path, preset_name: str = "paper", out_dir: Path | None = None, **kw: object) -> RunResult:
+    """Read an OpenSceneFlow-layout scene file, run, and write the estimates back into it."""
+    from dogflow.h5io import read_scene
+
+    return run_frames(read_scene(path), preset_name, out_dir, Path(path), **kw)  # type: ignore[arg-type]
+
+
+def _progress(items: range, enabled: bool):  # type: ignore[no-untyped-def]
+    if not enabled:
+        return items
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return items
+    return tqdm(items, desc="DoGFlow pairs", unit="pair", file=sys.stderr, leave=False)
+
+
+# ------------------------------------------------------------------------------------------------ output
+def _atomic_write(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def rows_csv(rows: list[MetricRow]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(ROW_FIELDS)
+    for r in rows:
+        w.writerow(
+            [
+                r.stage,
+                r.metric,
+                r.cls,
+                r.motion,
+                r.range_bin,
+                r.count,
+                "" if r.value is None else repr(r.value),
+            ]
+        )
+    return buf.getvalue()
+
+
+def result_json(result: RunResult) -> str:
+    return json.dumps(
+        {
+            "config": dataclasses.asdict(result.config),
+            "n_frames": result.n_frames,
+            "n_pairs": result.n_pairs,
+            "flow_metrics": [r.as_dict() for r in result.flow_rows],
+            "stage_metrics": [r.as_dict() for r in result.stage_rows],
+            "stage_seconds_mean": result.stage_seconds,
+            "seconds_per_pair": result.seconds_per_pair,
+        },
+        indent=1,
+        default=lambda o: None if isinstance(o, float) and not np.isfinite(o) else str(o),
+    )
+
+
+def write_outputs(result: RunResult, out_dir: Path) -> list[Path]:
+    """flow_metrics.csv, stage_metrics.csv, metrics.json in out_dir (each written atomically)."""
+    return [
+        _atomic_write(out_dir / "flow_metrics.csv", rows_csv(result.flow_rows)),
+        _atomic_write(out_dir / "stage_metrics.csv", rows_csv(result.stage_rows)),
+        _atomic_write(out_dir / "metrics.json", result_json(result)),
+    ]
+
+
+def _fmt(v: float | None, digits: int = 4) -> str:
+    return "—" if v is None else f"{v:.{digits}f}"
+
+
+def format_tables(result: RunResult) -> str:
+    """A readable text report: headline flow metrics, range-wise table, stage metrics, stage times."""
+    lines = [
+        f"DoGFlow [{result.config.name}] on {result.n_pairs} frame pair(s) of {result.n_frames} frames "
+        f"(the last frame has no next)"
+    ]
+    rows = result.flow_rows
+    if not rows:
+        lines.append("flow metrics: no lidar ground truth in these frames")
+    else:
+        get = {(r.metric, r.cls, r.motion, r.range_bin): r for r in rows}
+        bins = [r.range_bin for r in rows if r.metric == "range-wise EPE" and r.motion == "dynamic"]
+        head = f"{'range-wise':<22}" + "".join(f"{b:>10}" for b in bins)
+        lines += ["", head, "-" * len(head)]
+        for label, key in (
+            ("dynamic EPE (m)", ("range-wise EPE", "all", "dynamic")),
+            ("static EPE (m)", ("range-wise EPE", "all", "static")),
+        ):
+            lines.append(f"{label:<22}" + "".join(f"{_fmt(get[(*key, b)].value):>10}" for b in bins))
+        lines.append(
+            f"{'dynamic IoU':<22}"
+            + "".join(
+                f"{_fmt(get.get(('dynamic IoU', 'all', 'all', b), MetricRow('', '', '', '', '', 0, None)).value):>10}"
+                for b in bins
+            )
+        )
+        lines.append(
+            f"{'points (dyn)':<22}"
+            + "".join(f"{get[('range-wise EPE', 'all', 'dynamic', b)].count:>10}" for b in bins)
+        )
+        lines.append("")
+        for r in rows:
+            if r.metric == "three-way EPE":
+                lines.append(
+                    f"three-way EPE {r.cls:<5} ({r.range_bin}): {_fmt(r.value)} m  [{r.count} frames]"
+                )
+        for r in rows:
+            if r.metric == "bucket-normalized EPE" and r.cls == "mean":
+                lines.append(
+                    f"bucket-normalized EPE mean {r.motion:<8}: {_fmt(r.value)}  [{r.count} classes]"
+                )
+    lines += [
+        "",
+        f"{'stage':<20}{'metric':<34}{'class':<20}{'motion':<10}{'range':<8}{'count':>9}{'value':>10}",
+    ]
+    lines.append("-" * 111)
+    for r in result.stage_rows:
+        if r.range_bin not in ("all", "clustered"):
+            continue
+        lines.append(
+            f"{r.stage:<20}{r.metric:<34}{r.cls:<20}{r.motion:<10}{r.range_bin:<8}{r.count:>9}"
+            f"{_fmt(r.value):>10}"
+        )
+    lines += [
+        "",
+        "mean time per pair (ms): "
+        + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in result.stage_seconds.items()),
+    ]
+    if result.seconds_per_pair:
+        lines.append(f"total per pair: {np.mean(result.seconds_per_pair) * 1e3:.0f} ms")
+    return "\n".join(lines)

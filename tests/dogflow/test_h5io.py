@@ -1,0 +1,140 @@
+"""The OpenSceneFlow h5 layout: round trip, resumable atomic writes, clear errors on bad files."""
+
+import h5py
+import numpy as np
+import pytest
+
+from dogflow.errors import InputError
+from dogflow.frame import Frame, LidarScan, LidarTruth, RadarScan, RadarTruth
+from dogflow.h5io import SceneWriter, add_datasets, frame_names, read_scene, write_scene
+
+
+def make_frame(k: int, n: int = 50, m: int = 7) -> Frame:
+    rng = np.random.default_rng(k)
+    pose = np.eye(4)
+    pose[0, 3] = 2.0 * k
+    nxt = np.eye(4)
+    nxt[0, 3] = 2.0 * (k + 1)
+    tf = np.stack([np.eye(4), np.eye(4)])
+    tf[1, 1, 3] = 1.0
+    return Frame(
+        timestamp_us=100_000 * k,
+        pose=pose,
+        lidar=LidarScan(
+            rng.normal(size=(n, 3)),
+            rng.random(n).astype(np.float32),
+            np.zeros(n, np.uint8),
+            np.zeros(n, np.float32),
+        ),
+        radar=RadarScan(
+            rng.normal(size=(m, 3)),
+            rng.normal(size=(m, 3)),
+            rng.normal(size=m).astype(np.float32),
+            rng.integers(0, 2, m).astype(np.uint8),
+            tf,
+            np.full(m, 0.01, np.float32),
+        ),
+        ego_motion=np.linalg.inv(nxt) @ pose,
+        truth=LidarTruth(
+            rng.normal(size=(n, 3)).astype(np.float32),
+            np.ones(n, bool),
+            np.full(n, 19, np.uint8),
+            np.arange(n, dtype=np.int32),
+            np.zeros(n, bool),
+            np.zeros((n, 3), np.float32),
+            np.zeros(n, np.uint8),
+        ),
+        radar_truth=RadarTruth(
+            np.arange(m, dtype=np.int32),
+            np.zeros(m, np.uint8),
+            np.zeros((m, 3)),
+            np.zeros(m, np.uint8),
+            np.arange(m, dtype=np.int32),
+        ),
+    )
+
+
+def test_round_trip_keeps_every_key(tmp_path):
+    frames = [make_frame(k) for k in range(3)]
+    path = write_scene(tmp_path / "s.h5", frames)
+    back = read_scene(path)
+    assert [f.timestamp_us for f in back] == [0, 100_000, 200_000]
+    for a, b in zip(frames, back, strict=True):
+        np.testing.assert_allclose(a.lidar.points_m, b.lidar.points_m, atol=1e-6)
+        np.testing.assert_array_equal(a.radar.radar_id, b.radar.radar_id)
+        np.testing.assert_allclose(a.radar.vrel_mps, b.radar.vrel_mps, atol=1e-6)
+        np.testing.assert_array_equal(a.truth.instance_id, b.truth.instance_id)
+        np.testing.assert_array_equal(a.radar_truth.source_instance, b.radar_truth.source_instance)
+        np.testing.assert_allclose(a.ego_motion, b.ego_motion)
+    with h5py.File(path) as f:
+        g = f["100000"]
+        assert g["lidar"].dtype == np.float32 and g["lidar"].shape == (50, 4)
+        assert g["radar"].shape == (7, 7) and g["flow_instance_id"].dtype == np.int16
+        assert g["flow_category_indices"].dtype == np.uint8 and g["radar_to_refego_tf"].shape == (2, 4, 4)
+
+
+def test_writer_resumes_a_partial_file_and_renames_only_when_complete(tmp_path):
+    path = tmp_path / "s.h5"
+    writer = SceneWriter(path, run_key="A")
+    writer.write(make_frame(0))
+    writer.abort()  # as after a crash or Ctrl-C
+    assert not path.exists() and (tmp_path / "s.h5.partial").exists()
+    writer = SceneWriter(path, run_key="A")
+    assert writer.has(0) and not writer.has(100_000)
+    writer.write(make_frame(1))
+    writer.close()
+    assert frame_names(path) == ["0", "100000"] and not (tmp_path / "s.h5.partial").exists()
+
+
+def test_a_partial_file_of_another_run_is_discarded(tmp_path):
+    path = tmp_path / "s.h5"
+    w = SceneWriter(path, run_key="A")
+    w.write(make_frame(0))
+    w.abort()
+    w = SceneWriter(path, run_key="B")
+    assert not w.has(0)
+    w.close()
+
+
+def test_add_datasets_writes_back_results(tmp_path):
+    path = write_scene(tmp_path / "s.h5", [make_frame(0), make_frame(1)])
+    add_datasets(path, {"0": {"dogflow": np.ones((50, 3), np.float32)}})
+    with h5py.File(path) as f:
+        np.testing.assert_array_equal(f["0/dogflow"][:], np.ones((50, 3)))
+    with pytest.raises(InputError, match="no frame group"):
+        add_datasets(path, {"42": {"dogflow": np.ones((1, 3))}})
+
+
+def test_bad_files_give_one_clear_error(tmp_path):
+    with pytest.raises(InputError, match="no such file"):
+        read_scene(tmp_path / "missing.h5")
+    (tmp_path / "junk.h5").write_text("not hdf5")
+    with pytest.raises(InputError, match="not a readable HDF5"):
+        read_scene(tmp_path / "junk.h5")
+    with h5py.File(tmp_path / "bad.h5", "w") as f:
+        f.create_dataset("0/lidar", data=np.zeros((3, 2), np.float32))
+        f.create_dataset("0/pose", data=np.eye(4))
+    with pytest.raises(InputError, match=r"expected \(N, >=3\)"):
+        read_scene(tmp_path / "bad.h5")
+
+
+def test_contract_rejects_nan_and_wrong_shapes():
+    with pytest.raises(InputError, match="NaN"):
+        LidarScan(
+            np.full((2, 3), np.nan), np.zeros(2, np.float32), np.zeros(2, np.uint8), np.zeros(2, np.float32)
+        )
+    with pytest.raises(InputError, match="rows"):
+        LidarScan(np.zeros((2, 3)), np.zeros(3, np.float32), np.zeros(2, np.uint8), np.zeros(2, np.float32))
+    with pytest.raises(InputError, match="rigid"):
+        Frame(0, np.ones((4, 4)), LidarScan.empty(), RadarScan.empty())
+
+
+def test_radial_velocity_is_recovered_from_vrel():
+    tf = np.eye(4)[None]
+    p = np.array([[10.0, 0, 0], [0, 5.0, 0]])
+    vr = np.array([-3.0, 2.0])
+    u = p / np.linalg.norm(p, axis=1, keepdims=True)
+    scan = RadarScan(
+        p, vr[:, None] * u, np.zeros(2, np.float32), np.zeros(2, np.uint8), tf, np.zeros(2, np.float32)
+    )
+    np.testing.assert_allclose(scan.radial_velocity_mps(), vr)

@@ -1,0 +1,143 @@
+"""`testbed` end to end: simulate, determinism, resume, and exit code 2 without a traceback on bad input."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from dogflow.h5io import SceneWriter
+from scenarios import toml_write
+from scenarios.build import build
+from scenarios.simulate_run import run_key
+from scenarios.spec import load_scenario
+from sim.simulate import Simulator
+
+VALIDATOR = Path(__file__).resolve().parents[3] / "shared" / "tools" / "validate_h5.py"
+
+TINY = """
+[scenario]
+name = "tiny"
+frames = 3
+seed = 5
+rig = "minimal"
+
+[ego]
+speed_mps = 15.0
+
+[road]
+length_m = 400.0
+
+[[guardrail]]
+start_m = [-200.0, 6.0]
+end_m = [200.0, 6.0]
+
+[[actor]]
+kind = "car"
+position_m = [20.0, 3.0]
+speed_mps = 22.0
+
+[[actor]]
+kind = "pedestrian"
+position_m = [12.0, -4.0]
+yaw_deg = 90.0
+speed_mps = 1.4
+
+[lidar]
+azimuth_columns_scale = 0.25
+"""
+
+
+def run_testbed(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "scenarios.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+@pytest.fixture()
+def tiny(tmp_path: Path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+def datasets(path: Path) -> dict[str, np.ndarray]:
+    out = {}
+    with h5py.File(path) as f:
+        f.visititems(
+            lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None
+        )
+    return out
+
+
+def test_simulate_writes_a_valid_file_and_the_resolved_scenario(tiny, tmp_path):
+    result = run_testbed("simulate", str(tiny), "--out", str(tmp_path / "out"), "--quiet")
+    assert result.returncode == 0, result.stderr
+    h5 = tmp_path / "out" / "tiny.h5"
+    assert "lidar points / frame" in result.stdout
+    assert (tmp_path / "out" / "tiny.scenario.toml").is_file()
+    check = subprocess.run([sys.executable, str(VALIDATOR), str(h5)], capture_output=True, text=True)
+    assert check.returncode == 0, check.stdout
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["tiny.h5", "tiny.scenario.toml"]
+
+
+def test_same_scenario_and_seed_give_bit_identical_files(tiny, tmp_path):
+    for out in ("a", "b"):
+        assert run_testbed("simulate", str(tiny), "--out", str(tmp_path / out), "--quiet").returncode == 0
+    a, b = datasets(tmp_path / "a" / "tiny.h5"), datasets(tmp_path / "b" / "tiny.h5")
+    assert a.keys() == b.keys() and len(a) > 20
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert (
+        run_testbed("simulate", str(tiny), "--out", str(tmp_path / "c"), "--seed", "6", "--quiet").returncode
+        == 0
+    )
+    c = datasets(tmp_path / "c" / "tiny.h5")
+    assert not np.array_equal(a["100000/lidar"][:10], c["100000/lidar"][:10])
+
+
+def test_an_interrupted_run_resumes_to_the_same_file(tiny, tmp_path):
+    spec = load_scenario(tiny)
+    built = build(spec)
+    out = tmp_path / "resumed"
+    writer = SceneWriter(out / "tiny.h5", run_key(built, toml_write.dumps(spec.as_toml_dict())))
+    writer.write(Simulator(built.scene, built.rig, built.seed, built.config).frame(0))
+    writer.abort()
+    result = run_testbed("simulate", str(tiny), "--out", str(out), "--quiet")
+    assert result.returncode == 0 and "1 resumed" in result.stdout
+    assert run_testbed("simulate", str(tiny), "--out", str(tmp_path / "straight"), "--quiet").returncode == 0
+    a, b = datasets(out / "tiny.h5"), datasets(tmp_path / "straight" / "tiny.h5")
+    for key in b:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            lambda s: s.replace("speed_mps = 22.0", "speed_mps = -22.0"),
+            "actor[0].speed_mps: -22.0 is out of range",
+        ),
+        (
+            lambda s: s.replace("speed_mps = 22.0", 'speed_mps = "fast"'),
+            "actor[0].speed_mps: 'fast' is not a number",
+        ),
+        (lambda s: s + "\n[ego2]\n", "ego2: unknown section"),
+        (lambda s: s.replace('kind = "car"', 'kind = "mesh"\nmesh = "gone.obj"'), "gone.obj does not exist"),
+    ],
+)
+def test_bad_scenario_exits_2_with_one_line_and_no_traceback(tiny, tmp_path, edit, message):
+    tiny.write_text(edit(TINY))
+    result = run_testbed("simulate", str(tiny), "--out", str(tmp_path / "out"))
+    assert result.returncode == 2
+    assert message in result.stderr and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out" / "tiny.h5").exists()
+
+
+def test_missing_scenario_and_version():
+    result = run_testbed("simulate", "no_such_scenario.toml")
+    assert result.returncode == 2 and "no such scenario file" in result.stderr
+    assert run_testbed("--version").stdout.startswith("testbed ")

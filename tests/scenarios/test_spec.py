@@ -1,0 +1,122 @@
+"""Scenario files: strict validation with one-line errors, library scenarios, external meshes."""
+
+import tomllib
+
+import pytest
+import trimesh
+
+from dogflow.errors import InputError
+from scenarios import toml_write
+from scenarios.build import build
+from scenarios.spec import LIBRARY, library_names, load_scenario, parse_scenario
+
+MINIMAL = {"scenario": {"name": "t", "rig": "minimal"}}
+
+
+def parse(doc):
+    return parse_scenario(doc, "t.toml")
+
+
+def test_library_scenarios_load_and_build():
+    names = library_names()
+    assert {"highway_convoy", "urban_crossing"} <= set(names)
+    for name in names:
+        built = build(load_scenario(LIBRARY / f"{name}.toml"))
+        assert len(built.scene.actor_indices) >= 5
+        assert any(r.kind == "guardrail" or r.kind == "wall" for r in built.scene.reflectors)
+
+
+def test_truck_is_a_tractor_and_a_trailer_moving_together():
+    built = build(
+        parse({**MINIMAL, "actor": [{"kind": "truck", "position_m": [30.0, 0.0], "speed_mps": 20.0}]})
+    )
+    cats = sorted(built.scene.objects[i].category for i in built.scene.actor_indices)
+    assert cats == [25, 27]  # TRUCK and VEHICULAR_TRAILER, two instances as in TruckScenes
+    a, b = (built.scene.objects[i].motion for i in built.scene.actor_indices)
+    assert a == b
+
+
+@pytest.mark.parametrize(
+    ("doc", "message"),
+    [
+        ({"scenario": {"name": 3}}, r"scenario\.name: 3 is not a string"),
+        (
+            {**MINIMAL, "ego": {"speed_mps": -5.0}},
+            r"ego\.speed_mps: -5.0 is out of range; allowed: a float in \[0, 60\]",
+        ),
+        ({**MINIMAL, "ego": {"sped_mps": 5.0}}, r"ego\.sped_mps: unknown key; allowed keys: accel_mps2"),
+        (
+            {**MINIMAL, "actor": [{"kind": "car", "position_m": [1.0, 2.0], "speed_mps": -1}]},
+            r"actor\[0\]\.speed_mps",
+        ),
+        (
+            {**MINIMAL, "actor": [{"kind": "tank", "position_m": [1.0, 2.0]}]},
+            r"actor\[0\]\.kind: 'tank' is not allowed",
+        ),
+        (
+            {**MINIMAL, "actor": [{"kind": "car", "position_m": [1.0]}]},
+            r"position_m: \[1.0\] is not a list of 2 numbers",
+        ),
+        ({**MINIMAL, "actor": [{"kind": "car"}]}, r"actor\[0\]\.position_m: missing"),
+        (
+            {**MINIMAL, "actor": [{"kind": "mesh", "position_m": [0, 0], "mesh": "nope.obj"}]},
+            r"nope\.obj does not exist",
+        ),
+        (
+            {**MINIMAL, "guardrail": [{"start_m": [0, 0], "end_m": [0, 0]}]},
+            r"guardrail\[0\]: start_m equals end_m",
+        ),
+        ({**MINIMAL, "weathr": {}}, r"weathr: unknown section"),
+        ({"ego": {}}, r"missing section \[scenario\]"),
+        ({**MINIMAL, "scenario": {"name": "t", "frames": 1}}, r"scenario\.frames: 1 is out of range"),
+        ({**MINIMAL, "scenario": {"name": "t", "rig": "drone"}}, r"scenario\.rig: 'drone' is not allowed"),
+        ({**MINIMAL, "simulation": {"timing": "late"}}, r"simulation\.timing"),
+        ({**MINIMAL, "actor": {"kind": "car"}}, r"actor: expected an array of tables"),
+    ],
+)
+def test_bad_scenarios_fail_with_the_key_path_and_what_is_allowed(doc, message):
+    with pytest.raises(InputError, match=message) as info:
+        parse(doc)
+    assert "\n" not in str(info.value) and str(info.value).startswith("t.toml")
+
+
+def test_bad_lidar_override_names_the_key():
+    with pytest.raises(InputError, match=r"lidar\.range_at_10pct: unknown key"):
+        build(parse({**MINIMAL, "lidar": {"range_at_10pct": 100.0}}))
+    with pytest.raises(InputError, match=r"lidar\.dropout_probability: 'x' is not a finite number"):
+        build(parse({**MINIMAL, "lidar": {"dropout_probability": "x"}}))
+
+
+def test_invalid_toml_and_missing_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scenario\nname=")
+    with pytest.raises(InputError, match="not valid TOML"):
+        load_scenario(bad)
+    with pytest.raises(InputError, match="no such scenario file"):
+        load_scenario(tmp_path / "missing.toml")
+
+
+def test_external_mesh_actor(tmp_path):
+    trimesh.creation.box(extents=(3, 2, 1)).export(tmp_path / "crate.obj")
+    doc = {
+        **MINIMAL,
+        "actor": [
+            {
+                "kind": "mesh",
+                "mesh": "crate.obj",
+                "category": "LARGE_VEHICLE",
+                "position_m": [10, 0],
+                "speed_mps": 3.0,
+            }
+        ],
+    }
+    built = build(parse_scenario(doc, str(tmp_path / "s.toml"), str(tmp_path)))
+    actor = built.scene.objects[built.scene.actor_indices[0]]
+    assert actor.category == 11 and len(actor.asset.faces) == 12
+
+
+def test_resolved_scenario_round_trips_through_toml():
+    spec = load_scenario(LIBRARY / "highway_convoy.toml")
+    text = toml_write.dumps(spec.as_toml_dict())
+    again = parse_scenario(tomllib.loads(text), "resolved.toml")
+    assert again.as_toml_dict() == spec.as_toml_dict()
