@@ -56,7 +56,7 @@ def test_translating_actor_flow_is_ego_flow_plus_its_displacement():
 
 
 def test_yawing_actor_flow_is_the_analytic_arc():
-    """A body on a circle: c(t) = c0 + (v / w) [sin(psi) - sin(psi0), cos(psi0) - cos(psi)], rotating by w dt."""
+    """On a circle: c(t) = c0 + (v / w) [sin(psi) - sin(psi0), cos(psi0) - cos(psi)], turning by w dt."""
     speed, omega, psi0 = 10.0, 0.8, 0.3
     c0 = np.array([15.0, -5.0, 0.0])
     car = SceneObject(box_asset(), RigidMotion(tuple(c0), psi0, (speed, 0.0, 0.0), omega), 1)

@@ -126,8 +126,8 @@ def box_rig() -> Rig:
 
 
 def test_motion_distortion_of_a_fast_crossing_actor_matches_the_analytic_smear():
-    """Scan turns counter-clockwise; a 10 m box beside the sensor moves +x at 30 m/s. The scan meets the front edge
-    first, the rear edge later, so the stored cloud is L - v (t_last - t_first) long; without distortion it is L."""
+    """Scan turns counter-clockwise; a 10 m box beside the sensor moves +x at 30 m/s. The scan meets the front
+    edge first, the rear edge later, so the stored cloud is L - v (t_last - t_first) long; without distortion, L."""
     v, length = 30.0, 10.0
     scene = scene_of(
         SceneObject(box_asset((length, 2.0, 1.5)), RigidMotion((2.0, 6.0, 0.0), 0.0, (v, 0, 0)), 1)
@@ -139,7 +139,7 @@ def test_motion_distortion_of_a_fast_crossing_actor_matches_the_analytic_smear()
         x = frame.lidar.points_m[on_face, 0]
         dt = frame.lidar.time_offset_s[on_face].astype(np.float64)
         extents[timing] = (x.max() - x.min(), dt.max() - dt.min())
-    # one column step on the face at the box's edges (45 deg off the face normal, 5 m away): the extent's resolution
+    # one column step on the face at the box edges (45 deg off its normal, 5 m away): the extent resolution
     spacing = 5.0 * (2 * np.pi / 3600) / np.sin(np.deg2rad(45.0)) ** 2
     raw_extent, raw_span = extents[Timing.RAW]
     assert raw_extent == pytest.approx(length - v * raw_span, abs=2 * spacing)
