@@ -127,7 +127,7 @@ def box_rig() -> Rig:
 
 def test_motion_distortion_of_a_fast_crossing_actor_matches_the_analytic_smear():
     """Scan turns counter-clockwise; a 10 m box beside the sensor moves +x at 30 m/s. The scan meets the front
-    edge first, the rear edge later, so the stored cloud is L - v (t_last - t_first) long; without distortion, L."""
+    edge first, the rear edge later: the stored cloud is L - v (t_last - t_first) long; undistorted, L."""
     v, length = 30.0, 10.0
     scene = scene_of(
         SceneObject(box_asset((length, 2.0, 1.5)), RigidMotion((2.0, 6.0, 0.0), 0.0, (v, 0, 0)), 1)
