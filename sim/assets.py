@@ -9,6 +9,7 @@ External meshes (OBJ, PLY, STL, GLB) load through trimesh.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -321,7 +322,7 @@ def load_mesh(path: str | Path, category: int, material: str, name: str | None =
     return _combine(name or p.stem, category, [(mesh, material)])
 
 
-ACTOR_BUILDERS = {
+ACTOR_BUILDERS: dict[str, Callable[[], Asset]] = {
     "car": car,
     "van": van,
     "tractor": tractor,

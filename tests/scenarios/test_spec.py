@@ -120,3 +120,14 @@ def test_resolved_scenario_round_trips_through_toml():
     text = toml_write.dumps(spec.as_toml_dict())
     again = parse_scenario(tomllib.loads(text), "resolved.toml")
     assert again.as_toml_dict() == spec.as_toml_dict()
+
+
+def test_every_scenario_key_is_documented():
+    from pathlib import Path
+
+    from scenarios import spec as s
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "scenarios.md").read_text()
+    tables = [s.SCENARIO, s.EGO, s.ROAD, s.ACTOR, s.WEATHER, s.SIMULATION, *s.STATIC_TABLES.values()]
+    missing = sorted({key for table in tables for key in table.fields if f"`{key}`" not in doc})
+    assert not missing, f"docs/scenarios.md lacks {missing}"
