@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from functools import lru_cache
 
 import numpy as np
 
@@ -61,9 +62,9 @@ class LidarRays:
         return len(self.times_s)
 
 
-def sweep_rays(lidar: MountedLidar, ego: RigidMotion, frame_time_s: float, timing: Timing) -> LidarRays:
-    """All rays of one sweep of `lidar` in the world frame, each with its firing time."""
-    spec = lidar.spec
+@lru_cache(maxsize=64)
+def sensor_pattern(spec: LidarSpec) -> tuple[Array, Array]:
+    """Emitted columns (A,) int and unit directions (A, C, 3) in the sensor frame (cached per spec)."""
     columns = np.arange(spec.azimuth_columns)
     sign = -1.0 if spec.clockwise else 1.0
     azimuth = np.deg2rad(spec.start_azimuth_deg) + sign * 2 * np.pi * columns / spec.azimuth_columns
@@ -71,29 +72,39 @@ def sweep_rays(lidar: MountedLidar, ego: RigidMotion, frame_time_s: float, timin
     lo, hi = np.deg2rad(spec.azimuth_fov_deg)
     keep = (azimuth >= lo) & (azimuth <= hi)
     columns, azimuth = columns[keep], azimuth[keep]
-    if timing == Timing.INSTANT:
-        column_time = np.full(len(columns), frame_time_s)
-    else:
-        column_time = frame_time_s + spec.sweep_offset_s + columns * (spec.sweep_s / spec.azimuth_columns)
     elevation = np.deg2rad(np.asarray(spec.elevations_deg))
     ce, se = np.cos(elevation), np.sin(elevation)
-    d_sensor = np.stack(
+    directions = np.stack(
         [
             ce[None, :] * np.cos(azimuth)[:, None],
             ce[None, :] * np.sin(azimuth)[:, None],
             np.broadcast_to(se, (len(azimuth), len(se))),
         ],
         axis=-1,
-    )  # (A, C, 3)
+    )
+    columns.setflags(write=False)
+    directions.setflags(write=False)
+    return columns, directions
+
+
+def sweep_rays(lidar: MountedLidar, ego: RigidMotion, frame_time_s: float, timing: Timing) -> LidarRays:
+    """All rays of one sweep of `lidar` in the world frame, each with its firing time."""
+    spec = lidar.spec
+    columns, d_sensor = sensor_pattern(spec)
+    if timing == Timing.INSTANT:
+        column_time = np.full(len(columns), frame_time_s)
+    else:
+        column_time = frame_time_s + spec.sweep_offset_s + columns * (spec.sweep_s / spec.azimuth_columns)
     r_es, t_es = lidar.ego_T_sensor[:3, :3], lidar.ego_T_sensor[:3, 3]
-    d_ego = d_sensor @ r_es.T
+    d_ego = np.einsum("ack,jk->acj", d_sensor, r_es)
     psi = ego.heading_rad(column_time)
     c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
-    d_world = np.stack(
-        [c * d_ego[..., 0] - s * d_ego[..., 1], s * d_ego[..., 0] + c * d_ego[..., 1], d_ego[..., 2]], -1
-    )
+    d_world = np.empty_like(d_ego)
+    d_world[..., 0] = c * d_ego[..., 0] - s * d_ego[..., 1]
+    d_world[..., 1] = s * d_ego[..., 0] + c * d_ego[..., 1]
+    d_world[..., 2] = d_ego[..., 2]
     origin = ego.to_world(np.broadcast_to(t_es, (len(column_time), 3)), column_time)  # (A, 3)
-    n_ch = len(elevation)
+    n_ch = d_sensor.shape[1]
     return LidarRays(
         np.repeat(origin, n_ch, axis=0),
         d_world.reshape(-1, 3),

@@ -123,14 +123,14 @@ class _Poses:
         return np.column_stack([c * v[:, 0] + s * v[:, 1], c * v[:, 1] - s * v[:, 0], v[:, 2]])
 
     def to_body(self, p: Array, g: Array) -> Array:
-        return self.rotate_to_body(p - self.centre[g], g)
+        return self.rotate_to_body(p - np.take(self.centre, g, axis=0), g)
 
     def rotate_to_world(self, v: Array, g: Array) -> Array:
         c, s = self.cos[g], self.sin[g]
         return np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]])
 
     def to_world(self, p: Array, g: Array) -> Array:
-        return self.rotate_to_world(p, g) + self.centre[g]
+        return self.rotate_to_world(p, g) + np.take(self.centre, g, axis=0)
 
 
 class SceneCaster:
@@ -192,8 +192,11 @@ class SceneCaster:
         self, o: Array, d: Array, t: Array, best: Array, obj: Array, tri: Array
     ) -> dict[int, tuple[_Poses, Array]]:
         """Cast the rays that may reach each actor in its body frame; returns the actors' poses used."""
-        centre = o.mean(axis=0)
-        spread = float(np.sqrt(((o - centre) ** 2).sum(axis=1).max()))
+        # (3, N) copies: reductions and products along N are an order of magnitude faster than on (N, 3)
+        o_t = np.ascontiguousarray(o.T)
+        lo, hi = o_t.min(axis=1), o_t.max(axis=1)
+        centre = 0.5 * (lo + hi)
+        spread = 0.5 * float(np.linalg.norm(hi - lo))
         times, group = _time_groups(t)
         t_lo, t_hi = float(times[0]), float(times[-1])
         t_mid, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
@@ -220,7 +223,8 @@ class SceneCaster:
         inside = dist <= bounds_a
         cos_half = np.sqrt(1.0 - np.minimum(bounds_a / dist, 1.0) ** 2)
         # one float32 matrix product for every actor's cone test: (A, 3) @ (3, N)
-        cosines = (axes_a / dist[:, None]).astype(np.float32) @ d.astype(np.float32).T
+        d32_t = np.ascontiguousarray(d.T, dtype=np.float32)
+        cosines = np.einsum("ak,kn->an", (axes_a / dist[:, None]).astype(np.float32), d32_t)
         for row, k in enumerate(keep):
             index = self._actors[k]
             if inside[row]:
@@ -233,8 +237,23 @@ class SceneCaster:
             assert motion is not None
             pose = _Poses.of(motion, times)
             g = group[cand]
+            # exact test against the bounding sphere where it is at each ray's own time
+            body_centre, radius = self._spheres[k]
+            sphere = pose.to_world(np.broadcast_to(body_centre, (len(times), 3)), np.arange(len(times)))
+            oc, dc = np.take(o, cand, axis=0), np.take(d, cand, axis=0)
+            w = np.take(sphere, g, axis=0) - oc
+            along = np.einsum("ij,ij->i", w, dc)
+            off_axis_sq = np.einsum("ij,ij->i", w, w) - along**2
+            near = np.flatnonzero(
+                (off_axis_sq <= radius**2) & (along >= -radius) & (along - radius <= best[cand])
+            )
+            if len(near) == 0:
+                continue
+            cand, g = cand[near], g[near]
             geom, prim, tt = self._actor_intersectors[k].first_hit(
-                pose.to_body(o[cand], g), pose.rotate_to_body(d[cand], g), best[cand]
+                pose.to_body(np.take(oc, near, axis=0), g),
+                pose.rotate_to_body(np.take(dc, near, axis=0), g),
+                best[cand],
             )
             h = geom >= 0
             sel = cand[h]
@@ -256,17 +275,16 @@ class SceneCaster:
         n = len(o)
         rows = np.flatnonzero(obj >= 0)
         flat = self._flat_offset[obj[rows]] + tri[rows]
-        v0, nrm = self._flat_v0[flat], self._flat_normal[flat]
+        v0, nrm = np.take(self._flat_v0, flat, axis=0), np.take(self._flat_normal, flat, axis=0)
         for index in np.unique(obj[rows][self._is_actor[obj[rows]]]):
             sel = np.flatnonzero(obj[rows] == index)
             pose, group = poses[int(index)]
             g = group[rows[sel]]
             v0[sel] = pose.to_world(v0[sel], g)
             nrm[sel] = pose.rotate_to_world(nrm[sel], g)
-        dr = d[rows]
-        denom = np.einsum("ij,ij->i", dr, nrm)
+        denom = np.einsum("ij,ij->i", np.take(d, rows, axis=0), nrm)
         grazing = np.abs(denom) < 1e-9
-        exact = np.einsum("ij,ij->i", v0 - o[rows], nrm) / np.where(grazing, 1.0, denom)
+        exact = np.einsum("ij,ij->i", v0 - np.take(o, rows, axis=0), nrm) / np.where(grazing, 1.0, denom)
         exact = np.where(grazing, t_backend[rows], exact)
         keep = (exact > 0) & (exact <= tmax[rows])  # a float32 hit on the range limit can land just beyond
         rows, exact, nrm, denom = rows[keep], exact[keep], nrm[keep], denom[keep]
