@@ -113,7 +113,7 @@ WEATHER = Table(
 SIMULATION = Table(
     {
         "timing": Field("str", "raw", choices=TIMINGS),
-        "backend": Field("str", "embree", choices=("embree", "trimesh")),
+        "backend": Field("str", "embree", choices=("embree", "mitsuba", "trimesh")),
         "clutter_flow_valid": Field("bool", True),
     }
 )

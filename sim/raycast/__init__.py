@@ -1,6 +1,6 @@
 """Ray casting against a Scene at per-ray times: one small interface, several backends.
 
-    caster = make_caster(scene)                  # embree (default); "mitsuba" and "trimesh" drop in
+    caster = make_caster(scene)                  # embree (default), "mitsuba", or "trimesh" (exact, slow)
     hits = caster.cast(origins_m, directions, times_s, max_range_m)
 
 Rays are world-frame (N, 3) float64 origins and unit directions, each with its own time (N,) in seconds,
@@ -13,7 +13,7 @@ from dogflow.errors import InputError
 from sim.raycast.base import RayCaster, RayHits
 from sim.scene import Scene
 
-BACKENDS = ("embree", "trimesh")
+BACKENDS = ("embree", "mitsuba", "trimesh")
 
 
 def make_caster(scene: Scene, backend: str = "embree") -> RayCaster:
@@ -22,6 +22,10 @@ def make_caster(scene: Scene, backend: str = "embree") -> RayCaster:
         from sim.raycast.embree import EmbreeCaster
 
         return EmbreeCaster(scene)
+    if backend == "mitsuba":
+        from sim.raycast.mitsuba import MitsubaCaster
+
+        return MitsubaCaster(scene)
     if backend == "trimesh":
         from sim.raycast.reference import TrimeshCaster
 

@@ -96,7 +96,8 @@ def test_yawing_actor_normal_follows_its_heading():
     assert hits.distance_m[1] == pytest.approx(10 - 1 / np.cos(0.4), abs=1e-9)
 
 
-def test_backends_agree_on_a_small_street():
+@pytest.mark.parametrize("backend", ["embree", "mitsuba"])
+def test_backends_agree_with_the_exact_intersector_on_a_small_street(backend):
     scene = scene_of(
         SceneObject(assets.road(200, 20)),
         SceneObject(assets.guardrail((-100, 8), (100, 8))),
@@ -111,7 +112,7 @@ def test_backends_agree_on_a_small_street():
     d = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     o = np.tile([0.0, 0.0, 1.8], (n, 1))
     t = rng.uniform(0, 0.1, n)
-    a = make_caster(scene, "embree").cast(o, d, t, 120.0)
+    a = make_caster(scene, backend).cast(o, d, t, 120.0)
     b = make_caster(scene, "trimesh").cast(o, d, t, 120.0)
     same = a.object_index == b.object_index
     assert same.mean() > 0.999  # rays grazing a shared triangle edge may pick either neighbour
