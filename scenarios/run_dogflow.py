@@ -12,11 +12,11 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import itertools
 import json
-import os
 import sys
-import tempfile
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,6 +28,7 @@ from dogflow.frame import Frame, FramePair
 from dogflow.metrics import EvalConfig, FlowMetrics, MetricRow
 from dogflow.pipeline import FlowEstimate, StageTimer, estimate_flow
 from dogflow.stage_metrics import StageMetrics
+from scenarios.outputs import write_text_atomic
 
 ROW_FIELDS = ("stage", "metric", "cls", "motion", "range_bin", "count", "value")
 
@@ -51,7 +52,8 @@ class RunResult:
 
 def h5_outputs(est: FlowEstimate) -> dict[str, np.ndarray]:
     """The datasets the released code writes per frame: `dogflow` (N, 3) float32 flow incl. ego motion,
-    `pc_cluster_label` (N,) int32 lidar cluster + 1 (0 = noise or not clustered), `pc_dynamic_mask` (N,) bool."""
+    `pc_cluster_label` (N,) int32 lidar cluster + 1 (0 = noise or not clustered), `pc_dynamic_mask` (N,)
+    bool."""
     return {
         "dogflow": est.flow_m.astype(np.float32),
         "pc_cluster_label": np.where(est.cluster_label >= 0, est.cluster_label + 1, 0).astype(np.int32),
@@ -79,7 +81,7 @@ def run_frames(
     if len(frames) < 2:
         raise InputError(f"run: {len(frames)} frame(s); DoGFlow needs at least two consecutive frames")
     stamps = [f.timestamp_us for f in frames]
-    if any(b <= a for a, b in zip(stamps, stamps[1:], strict=False)):
+    if any(b <= a for a, b in itertools.pairwise(stamps)):
         raise InputError("run: frame timestamps must be strictly increasing")
     flow_metrics = FlowMetrics(eval_config or EvalConfig())
     stage_metrics = StageMetrics()
@@ -136,29 +138,12 @@ def run_h5(path: Path, preset_name: str = "paper", out_dir: Path | None = None, 
     return run_frames(read_scene(path), preset_name, out_dir, Path(path), **kw)  # type: ignore[arg-type]
 
 
-def _progress(items: range, enabled: bool):  # type: ignore[no-untyped-def]
+def _progress(items: range, enabled: bool) -> Iterable[int]:
     if not enabled:
         return items
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return items
+    from tqdm import tqdm
+
     return tqdm(items, desc="DoGFlow pairs", unit="pair", file=sys.stderr, leave=False)
-
-
-# ------------------------------------------------------------------------------------------------ output
-def _atomic_write(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def rows_csv(rows: list[MetricRow]) -> str:
@@ -199,9 +184,9 @@ def result_json(result: RunResult) -> str:
 def write_outputs(result: RunResult, out_dir: Path) -> list[Path]:
     """flow_metrics.csv, stage_metrics.csv, metrics.json in out_dir (each written atomically)."""
     return [
-        _atomic_write(out_dir / "flow_metrics.csv", rows_csv(result.flow_rows)),
-        _atomic_write(out_dir / "stage_metrics.csv", rows_csv(result.stage_rows)),
-        _atomic_write(out_dir / "metrics.json", result_json(result)),
+        write_text_atomic(out_dir / "flow_metrics.csv", rows_csv(result.flow_rows)),
+        write_text_atomic(out_dir / "stage_metrics.csv", rows_csv(result.stage_rows)),
+        write_text_atomic(out_dir / "metrics.json", result_json(result)),
     ]
 
 
@@ -221,23 +206,19 @@ def format_tables(result: RunResult) -> str:
     else:
         get = {(r.metric, r.cls, r.motion, r.range_bin): r for r in rows}
         bins = [r.range_bin for r in rows if r.metric == "range-wise EPE" and r.motion == "dynamic"]
-        head = f"{'range-wise':<22}" + "".join(f"{b:>10}" for b in bins)
+        w = max(10, *(len(b) + 2 for b in bins))
+        head = f"{'range-wise':<22}" + "".join(f"{b:>{w}}" for b in bins)
         lines += ["", head, "-" * len(head)]
         for label, key in (
             ("dynamic EPE (m)", ("range-wise EPE", "all", "dynamic")),
             ("static EPE (m)", ("range-wise EPE", "all", "static")),
         ):
-            lines.append(f"{label:<22}" + "".join(f"{_fmt(get[(*key, b)].value):>10}" for b in bins))
-        lines.append(
-            f"{'dynamic IoU':<22}"
-            + "".join(
-                f"{_fmt(get.get(('dynamic IoU', 'all', 'all', b), MetricRow('', '', '', '', '', 0, None)).value):>10}"
-                for b in bins
-            )
-        )
+            lines.append(f"{label:<22}" + "".join(f"{_fmt(get[(*key, b)].value):>{w}}" for b in bins))
+        iou = [get.get(("dynamic IoU", "all", "all", b)) for b in bins]
+        lines.append(f"{'dynamic IoU':<22}" + "".join(f"{_fmt(r.value if r else None):>{w}}" for r in iou))
         lines.append(
             f"{'points (dyn)':<22}"
-            + "".join(f"{get[('range-wise EPE', 'all', 'dynamic', b)].count:>10}" for b in bins)
+            + "".join(f"{get[('range-wise EPE', 'all', 'dynamic', b)].count:>{w}}" for b in bins)
         )
         lines.append("")
         for r in rows:

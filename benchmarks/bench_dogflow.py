@@ -1,0 +1,128 @@
+"""Benchmark (not a test): DoGFlow per-stage time per frame, fast path vs the faithful reference path.
+
+Reference path = the same config with `as_reference()`: lsq_linear on every radar cluster, HDBSCAN on every
+non-ground point, brute-force nearest neighbours everywhere. Both run on the same synthetic frame pair
+(~150k lidar points, ~3k radar points) in the same process; the script prints per-stage medians, their
+ratio, and every difference between the two outputs. It never asserts a time.
+
+    .venv/bin/python benchmarks/bench_dogflow.py [--repeat 3] [--noise 0.05] [--presets paper,released]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "dogflow"))
+
+from dogflow_synth import highway, make_pair
+
+from dogflow.config import preset
+from dogflow.pipeline import FlowEstimate, StageTimer, estimate_flow
+
+
+def _run(pair, cfg, repeat: int) -> tuple[FlowEstimate, dict[str, float], float]:  # type: ignore[no-untyped-def]
+    runs: list[dict[str, float]] = []
+    totals = []
+    est = None
+    for _ in range(repeat):
+        timer = StageTimer()
+        start = time.perf_counter()
+        est = estimate_flow(pair, cfg, timer)
+        totals.append(time.perf_counter() - start)
+        runs.append(timer.seconds)
+    assert est is not None
+    med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+    return est, med, statistics.median(totals)
+
+
+def _same_partition(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> bool:
+    """Do two labelings agree (up to renaming) on the points of `mask` (clusters >= 0, others < 0)?"""
+    x, y = a[mask], b[mask]
+    if ((x >= 0) != (y >= 0)).any():
+        return False
+    m = x >= 0
+    pairs = np.unique(np.column_stack([x[m], y[m]]), axis=0)
+    return len(np.unique(pairs[:, 0])) == len(pairs) == len(np.unique(pairs[:, 1]))
+
+
+def compare(fast: FlowEstimate, ref: FlowEstimate) -> list[str]:
+    """Every difference between the two outputs, as readable lines (empty = identical)."""
+    out = []
+    dv = np.abs(fast.cluster_velocities.velocity_mps - ref.cluster_velocities.velocity_mps)
+    if dv.size and dv.max() > 1e-9:
+        out.append(f"radar cluster velocity: max |Δ| {dv.max():.2e} m/s")
+    if not np.array_equal(fast.radar_cluster, ref.radar_cluster):
+        out.append("radar CCL labels differ")
+    for name in ("vote_radar", "noise_radar", "cluster_input", "ground"):
+        a, b = getattr(fast, name), getattr(ref, name)
+        if not np.array_equal(a, b):
+            out.append(f"{name}: {(a != b).sum()} points differ")
+    relevant = fast.lidar_dynamic | ref.lidar_dynamic
+    if not _same_partition(fast.cluster_label, ref.cluster_label, relevant):
+        out.append("lidar clusters differ on points dynamic in either output")
+    nd = int((fast.lidar_dynamic != ref.lidar_dynamic).sum())
+    if nd:
+        out.append(f"dynamic mask: {nd} of {int(relevant.sum())} dynamic points differ")
+    df = np.abs(fast.flow_m - ref.flow_m).max()
+    if df > 1e-9:
+        n = int((np.abs(fast.flow_m - ref.flow_m).max(axis=1) > 1e-9).sum())
+        out.append(f"flow: {n} points differ, max |Δ| {df:.3f} m")
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--noise", type=float, default=0.05, help="Doppler noise, m/s")
+    ap.add_argument("--presets", default="paper,released")
+    ap.add_argument("--seeds", default="1", help="comma-separated scene seeds")
+    args = ap.parse_args()
+    estimate_flow(
+        make_pair(highway(2, lidar_points=5000, radar_static=100)), preset("paper")
+    )  # imports, warm-up
+    for seed in [int(s) for s in args.seeds.split(",")]:
+        scene = highway(10, seed=seed + 2, doppler_noise_mps=args.noise, n_ghosts=15, n_radar_noise=20)
+        pair = make_pair(scene, seed=seed)
+        print(
+            f"\nscene seed {seed}: {len(pair.current.lidar)} lidar points, {len(pair.current.radar)} radar "
+            f"points, Doppler noise {args.noise} m/s"
+        )
+        for name in args.presets.split(","):
+            cfg = preset(name)
+            fast, t_fast, total_fast = _run(pair, cfg, args.repeat)
+            ref, t_ref, total_ref = _run(pair, cfg.as_reference(), 1)
+            print(
+                f"\n[{name}] {int(fast.cluster_input.sum())} clustering-input points, "
+                f"{int((fast.cluster_label >= -1).sum())} clustered on the fast path"
+            )
+            print(f"{'stage':<22}{'fast ms':>10}{'reference ms':>14}{'ratio':>8}")
+            for k in t_fast:
+                ratio = t_ref[k] / t_fast[k] if t_fast[k] > 0 else float("nan")
+                print(f"{k:<22}{t_fast[k] * 1e3:>10.1f}{t_ref[k] * 1e3:>14.1f}{ratio:>8.1f}")
+            print(
+                f"{'total':<22}{total_fast * 1e3:>10.1f}{total_ref * 1e3:>14.1f}"
+                f"{total_ref / total_fast:>8.1f}"
+            )
+            diffs = compare(fast, ref)
+            print("outputs identical to the reference path" if not diffs else "differences vs reference:")
+            for line in diffs:
+                print("  " + line)
+            tr = pair.current.truth
+            assert tr is not None
+            moving = tr.instance_id > 0
+            for label, est in (("fast", fast), ("reference", ref)):
+                epe = np.linalg.norm(est.flow_m - tr.flow_m, axis=1)
+                print(
+                    f"  {label:<10} mean EPE on moving points {epe[moving].mean():.4f} m, "
+                    f"dynamic points {int(est.lidar_dynamic.sum())}"
+                )
+
+
+if __name__ == "__main__":
+    main()

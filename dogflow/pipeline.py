@@ -1,0 +1,253 @@
+"""DoGFlow as a short list of numbered pure stages: `estimate_flow(pair, config) -> FlowEstimate`."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dogflow.config import DoGFlowConfig
+from dogflow.errors import InputError
+from dogflow.frame import FramePair
+from dogflow.stages.association import adaptive_radius, associate
+from dogflow.stages.ground import remove_ground
+from dogflow.stages.lidar_clustering import cluster_lidar, nearest_input, reassign_low, split_intensity
+from dogflow.stages.lsq import ClusterVelocities, estimate_velocities
+from dogflow.stages.propagation import (
+    Candidates,
+    assemble_flow,
+    candidate_velocities,
+    disambiguate,
+    majority_vote,
+)
+from dogflow.stages.radar import CompensatedRadar, classify_dynamic, cluster_ccl, compensate_doppler
+
+Array = np.ndarray
+
+
+@dataclass
+class StageTimer:
+    """Optional observer of the pipeline: wall time per stage, seconds (stages themselves time nothing)."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @contextmanager
+    def __call__(self, name: str) -> Iterator[None]:
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
+
+
+@contextmanager
+def _untimed(name: str) -> Iterator[None]:
+    yield
+
+
+@dataclass(frozen=True, eq=False)
+class FlowEstimate:
+    """The flow of `pair.current` and every intermediate. N lidar points, M radar points, K radar clusters,
+    C lidar clusters. Lidar cluster labels: >= 0 cluster, -1 HDBSCAN noise, -2 not clustered.
+
+    flow_m (N, 3) float64 incl. ego motion; lidar_dynamic (N,) bool; point_velocity_mps (N, 3) float64.
+    radar: compensation, radar_dynamic (M,) bool, radar_cluster (M,) int64 (-1 static), cluster_velocities
+    (K rows), radar_velocity_mps (M, 3) velocity handed to lidar (zero for static / dropped / rejected).
+    lidar: ground, ego_box (N,) bool; vote_radar (N,) int64 associated radar point (-1 none);
+    noise_radar (N,) int64 associated dynamic radar point within the noise radius (-1 none);
+    cluster_input, low (N,) bool; cluster_label (N,) int64 after reassignment; seed (N,) bool;
+    cluster_dynamic (C,) bool; vote_counts (C, 2) [dynamic, total]; candidates (stage 11).
+    """
+
+    config: DoGFlowConfig
+    dt_s: float
+    ego_motion: Array
+    compensation: CompensatedRadar
+    radar_dynamic: Array
+    radar_cluster: Array
+    cluster_velocities: ClusterVelocities
+    radar_velocity_mps: Array
+    ground: Array
+    ego_box: Array
+    vote_radar: Array
+    noise_radar: Array
+    cluster_input: Array
+    low: Array
+    seed: Array
+    cluster_label: Array
+    cluster_dynamic: Array
+    vote_counts: Array
+    candidates: Candidates
+    lidar_dynamic: Array
+    point_velocity_mps: Array
+    flow_m: Array
+
+
+def _check_pair(pair: FramePair) -> None:
+    where = f"frame pair {pair.current.timestamp_us} -> {pair.next.timestamp_us}"
+    if not pair.dt_s > 0:
+        raise InputError(
+            f"{where}: time step {pair.dt_s} s; the next frame must be later than the current one"
+        )
+    if len(pair.current.lidar) == 0:
+        raise InputError(f"{where}: the current lidar scan is empty; DoGFlow needs lidar points")
+
+
+def estimate_flow(pair: FramePair, config: DoGFlowConfig, timer: StageTimer | None = None) -> FlowEstimate:
+    """Run DoGFlow on one frame pair. Pure: the same inputs give bit-identical outputs."""
+    _check_pair(pair)
+    t = timer if timer is not None else _untimed
+    cur, nxt = pair.current, pair.next
+    lidar, radar = cur.lidar, cur.radar
+    ego_motion, dt = pair.ego_motion, pair.dt_s
+    nb = config.association.neighbours
+    ac = config.association
+    pts = lidar.points_m
+
+    with t("1 ego compensation"):
+        comp = compensate_doppler(
+            radar.points_m, radar.vrel_mps, radar.radar_id, radar.ego_T_radar, ego_motion, dt, config.radar
+        )
+    with t("2 dynamic radar"):
+        radar_dynamic = classify_dynamic(comp, config.radar)
+    with t("3 CCL"):
+        feature = comp.v_comp_vector_mps if config.ccl.velocity_feature == "compensated" else radar.vrel_mps
+        radar_cluster = cluster_ccl(radar.points_m, feature, radar_dynamic, config.ccl, nb)
+    with t("4 velocity LSQ"):
+        vel = estimate_velocities(
+            comp.los_ego, comp.v_comp_mps, radar_cluster, radar.points_m, config.velocity
+        )
+        radar_velocity = _radar_point_velocity(radar_cluster, vel, config.ccl.drop_first_cluster)
+    with t("5 ground removal"):
+        ground, ego_box = remove_ground(pts, config.ground)
+        next_ground, next_ego = remove_ground(nxt.lidar.points_m, config.ground)
+    with t("6 association"):
+        candidate = ~ground & ~ego_box
+        rng = np.linalg.norm(pts, axis=1)
+        r_max = ac.range_max_m if ac.range_max_m is not None else float(rng.max())
+        dyn_idx = np.flatnonzero(radar_dynamic)
+        targets = np.arange(len(radar)) if ac.vote_targets == "all" else dyn_idx
+        vote_radar = _associate_subset(
+            pts,
+            candidate,
+            adaptive_radius(rng, ac.min_m, ac.max_m, r_max, ac.squared),
+            radar.points_m,
+            targets,
+            nb,
+        )
+        low_candidate = candidate & (lidar.intensity < config.lidar.intensity_threshold)
+        noise_radar = _associate_subset(
+            pts,
+            low_candidate,
+            adaptive_radius(rng, ac.min_m, ac.noise_max_m, r_max, ac.squared),
+            radar.points_m,
+            dyn_idx,
+            nb,
+        )
+    with t("7 intensity split"):
+        cluster_input, low = split_intensity(
+            lidar.intensity, candidate, noise_radar >= 0, config.lidar.intensity_threshold
+        )
+        near = nearest_input(pts, low, cluster_input, config.lidar.reassign_max_m, nb)
+        seed = _seeds(cluster_input, low, near, vote_radar, radar_dynamic)
+    with t("8 HDBSCAN"):
+        labels = cluster_lidar(pts, lidar.intensity, cluster_input, seed, config.lidar)
+    with t("9 reassignment"):
+        labels = reassign_low(labels, near)
+    with t("10 majority vote"):
+        cluster_dynamic, counts = majority_vote(
+            labels, vote_radar, radar_dynamic, config.propagation.dynamic_fraction
+        )
+    with t("11 disambiguation"):
+        cand_cluster, cand_velocity = candidate_velocities(
+            labels,
+            vote_radar,
+            cluster_dynamic,
+            radar_velocity,
+            radar_dynamic,
+            config.propagation.candidates_include_static,
+        )
+        next_pts = nxt.lidar.points_m[~next_ground & ~next_ego]
+        cands = disambiguate(
+            pts,
+            labels,
+            len(cluster_dynamic),
+            cand_cluster,
+            cand_velocity,
+            next_pts,
+            ego_motion,
+            dt,
+            config.propagation,
+            nb,
+        )
+    with t("12 flow assembly"):
+        in_cluster = labels >= 0
+        lidar_dynamic = np.zeros(len(pts), bool)
+        lidar_dynamic[in_cluster] = cluster_dynamic[labels[in_cluster]]
+        point_velocity = np.zeros((len(pts), 3))
+        point_velocity[lidar_dynamic] = cands.cluster_velocity_mps[labels[lidar_dynamic]]
+        flow = assemble_flow(
+            pts, point_velocity, lidar_dynamic, ego_motion, dt, config.propagation.flow_compose
+        )
+    return FlowEstimate(
+        config,
+        dt,
+        ego_motion,
+        comp,
+        radar_dynamic,
+        radar_cluster,
+        vel,
+        radar_velocity,
+        ground,
+        ego_box,
+        vote_radar,
+        noise_radar,
+        cluster_input,
+        low,
+        seed,
+        labels,
+        cluster_dynamic,
+        counts,
+        cands,
+        lidar_dynamic,
+        point_velocity,
+        flow,
+    )
+
+
+def _radar_point_velocity(radar_cluster: Array, vel: ClusterVelocities, drop_first: bool) -> Array:
+    """(M, 3) velocity of each radar point's cluster; zero for static points (and cluster 0 when dropped)."""
+    out = np.zeros((len(radar_cluster), 3))
+    member = radar_cluster >= 0
+    out[member] = vel.velocity_mps[radar_cluster[member]]
+    if drop_first:
+        out[radar_cluster == 0] = 0.0  # released bug: label 0 skipped, its points keep velocity 0
+    return out
+
+
+def _associate_subset(
+    points_m: Array, query: Array, radius_m: Array, radar_points_m: Array, targets: Array, backend: str
+) -> Array:
+    """(N,) int64 index into the radar scan of each query point's nearest target radar point (-1 none)."""
+    out = np.full(len(points_m), -1, np.int64)
+    q = np.flatnonzero(query)
+    if len(q) == 0 or len(targets) == 0:
+        return out
+    j, _ = associate(points_m[q], radius_m[q], radar_points_m[targets], backend)  # type: ignore[arg-type]
+    out[q] = np.where(j >= 0, targets[np.maximum(j, 0)], -1)
+    return out
+
+
+def _seeds(cluster_input: Array, low: Array, near: Array, vote_radar: Array, radar_dynamic: Array) -> Array:
+    """(N,) bool input points whose cluster can become dynamic: associated with a dynamic radar point, or
+    the nearest input point of a low point that is (it joins that cluster and brings its vote)."""
+    dyn_vote = np.zeros(len(vote_radar), bool)
+    has = vote_radar >= 0
+    dyn_vote[has] = radar_dynamic[vote_radar[has]]
+    seed = cluster_input & dyn_vote
+    carriers = low & dyn_vote & (near >= 0)
+    seed[near[carriers]] = True
+    return seed

@@ -1,0 +1,154 @@
+"""Stage 4: per-cluster 3D velocity by bounded least squares (paper Eq. 4), with a conditioning figure.
+
+For cluster k the rows are A_j = u_j (line of sight in ego axes) and b_j = v_comp,j, so A v = b with v the
+cluster's velocity in ego axes. The reference solver is `scipy.optimize.lsq_linear` on every cluster: it
+returns the minimum-norm unbounded solution `lstsq(A, b, rcond=-1)` whenever that lies within the bounds,
+and iterates (trf or bvls) otherwise. The batched solver computes that same minimum-norm solution for all
+clusters at once by a batched SVD (clusters bucketed by size and zero-padded: zero rows change neither the
+solution nor the singular values), uses lstsq's own rank cut-off, and calls `lsq_linear` only on the
+clusters whose unbounded solution leaves the bounds — so its result equals the reference's to rounding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from dogflow.config import VelocityConfig
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class ClusterVelocities:
+    """Stage 4 output for K clusters (labels 0..K-1).
+
+    velocity_mps: (K, 3) float64 estimate in ego axes. size: (K,) int64 points per cluster.
+    singular_values: (K, 3) float64 of A, descending (zero where the cluster has fewer than 3 rows).
+    rank: (K,) int64 numerical rank. condition: (K,) float64 σ1/σ3 (inf when rank < 3): how much worse
+    the least-observed direction is than the best. noise_gain: (K, 3) float64 standard deviation of the
+    estimate along (radial, lateral, vertical) of the cluster centroid, per 1 m/s of Doppler noise
+    (inf where unobservable): lateral velocity is unobservable when noise_gain[:, 1] is large.
+    bound_active: (K,) bool the unbounded solution left the bounds (exact bounded solve used).
+    rejected: (K,) bool the solution exceeded max_speed_mps and was set to zero.
+    """
+
+    velocity_mps: Array
+    size: Array
+    singular_values: Array
+    rank: Array
+    condition: Array
+    noise_gain: Array
+    bound_active: Array
+    rejected: Array
+
+    @staticmethod
+    def empty() -> ClusterVelocities:
+        z3 = np.zeros((0, 3))
+        zi = np.zeros(0, np.int64)
+        zb = np.zeros(0, bool)
+        return ClusterVelocities(z3, zi, z3, zi, np.zeros(0), z3, zb, zb)
+
+
+def _bucketed_svd(rows: Array, b: Array, labels: Array, k: int) -> tuple[Array, Array, Array]:
+    """Minimum-norm lstsq solution (K, 3), singular values (K, 3), Vᵀ (K, 3, 3) (rows = right vectors)."""
+    order = np.argsort(labels, kind="stable")
+    sizes = np.bincount(labels, minlength=k)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    x = np.zeros((k, 3))
+    sv = np.zeros((k, 3))
+    vt_all = np.zeros((k, 3, 3))
+    bucket = np.maximum(np.ceil(np.log2(np.maximum(sizes, 1))).astype(np.int64), 2)
+    for level in np.unique(bucket):
+        members = np.flatnonzero(bucket == level)
+        width = int(1 << int(level))
+        pos = np.arange(width)
+        valid = pos[None, :] < sizes[members, None]
+        src = order[np.minimum(starts[members, None] + pos[None, :], len(order) - 1)]
+        a = np.where(valid[..., None], rows[src], 0.0)  # (B, width, 3)
+        rhs = np.where(valid, b[src], 0.0)  # (B, width)
+        u, s, vt = np.linalg.svd(a, full_matrices=False)  # u (B, width, 3), s (B, 3), vt (B, 3, 3)
+        # numpy lstsq with rcond=-1 keeps singular values > eps * max(M, N) * s_max, M = real rows
+        cut = np.finfo(np.float64).eps * np.maximum(sizes[members], 3)[:, None] * s[:, :1]
+        keep = s > cut
+        s_inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
+        coeff = np.einsum("bwi,bw->bi", u, rhs) * s_inv
+        x[members] = np.einsum("bij,bi->bj", vt, coeff)
+        sv[members] = s
+        vt_all[members] = vt
+    return x, sv, vt_all
+
+
+def frame_axes(centroid: Array) -> Array:
+    """(K, 3, 3) rows = radial (horizontal), lateral, vertical unit vectors of each cluster centroid."""
+    k = len(centroid)
+    radial = centroid.copy()
+    radial[:, 2] = 0.0
+    n = np.linalg.norm(radial, axis=1, keepdims=True)
+    radial = np.where(n > 1e-9, radial / np.maximum(n, 1e-9), np.array([1.0, 0.0, 0.0]))
+    up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (k, 3))
+    lateral = np.cross(up, radial)
+    return np.stack([radial, lateral, up], axis=1)
+
+
+def estimate_velocities(
+    los_ego: Array, v_comp_mps: Array, labels: Array, points_m: Array, config: VelocityConfig
+) -> ClusterVelocities:
+    """Stage 4. los_ego (M, 3), v_comp_mps (M,), labels (M,) int64 (-1 = not in a cluster), points_m (M, 3).
+
+    Returns one velocity per cluster 0..K-1 with K = labels.max() + 1; every cluster has at least one row.
+    """
+    k = int(labels.max()) + 1 if len(labels) and labels.max() >= 0 else 0
+    if k == 0:
+        return ClusterVelocities.empty()
+    member = labels >= 0
+    lab = labels[member]
+    rows = los_ego[member]
+    rhs = v_comp_mps[member]
+    pts = points_m[member]
+    lb = np.asarray(config.lower_mps, float)
+    ub = np.asarray(config.upper_mps, float)
+    sizes = np.bincount(lab, minlength=k).astype(np.int64)
+    x_unb, sv, vt = _bucketed_svd(rows, rhs, lab, k)
+    cut = np.finfo(np.float64).eps * np.maximum(sizes, 3)[:, None] * sv[:, :1]
+    rank = (sv > cut).sum(axis=1).astype(np.int64)
+    if config.solver == "per_cluster":
+        velocity = np.zeros((k, 3))
+        bound_active = np.zeros(k, bool)
+        order = np.argsort(lab, kind="stable")
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        for c in range(k):
+            sel = order[starts[c] : starts[c] + sizes[c]]
+            res = lsq_linear(rows[sel], rhs[sel], bounds=(lb, ub), method=config.method)
+            velocity[c] = res.x
+            bound_active[c] = res.status != 3  # 3 = unbounded solution inside the bounds
+    else:
+        inside = np.all((x_unb >= lb) & (x_unb <= ub), axis=1)
+        velocity = x_unb.copy()
+        bound_active = ~inside
+        if bound_active.any():
+            order = np.argsort(lab, kind="stable")
+            starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+            for ci in np.flatnonzero(bound_active):  # the only per-cluster loop: bound-active clusters
+                sel = order[starts[ci] : starts[ci] + sizes[ci]]
+                velocity[ci] = lsq_linear(rows[sel], rhs[sel], bounds=(lb, ub), method=config.method).x
+    rejected = np.zeros(k, bool)
+    if config.max_speed_mps is not None:
+        rejected = np.linalg.norm(velocity, axis=1) >= config.max_speed_mps
+        velocity[rejected] = 0.0
+    with np.errstate(divide="ignore"):
+        condition = np.where(rank >= 3, sv[:, 0] / np.where(sv[:, 2] > 0, sv[:, 2], 1.0), np.inf)
+        # covariance per unit noise: V diag(1/s²) Vᵀ on the observable subspace; inf along unobservable ones
+        inv_s2 = np.where(sv > cut, 1.0 / np.where(sv > cut, sv, 1.0) ** 2, np.inf)
+    centroid = np.zeros((k, 3))
+    np.add.at(centroid, lab, pts)
+    centroid /= sizes[:, None]
+    axes = frame_axes(centroid)  # (K, 3 axes, 3)
+    proj = np.einsum("kai,kji->kaj", axes, vt)  # component of each right singular vector along each axis
+    with np.errstate(invalid="ignore"):
+        contrib = proj**2 * inv_s2[:, None, :]
+        contrib = np.where(proj**2 < 1e-24, 0.0, contrib)  # an axis orthogonal to an unobservable direction
+    noise_gain = np.sqrt(contrib.sum(axis=2))
+    return ClusterVelocities(velocity, sizes, sv, rank, condition, noise_gain, bound_active, rejected)

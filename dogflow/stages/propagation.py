@@ -1,0 +1,151 @@
+"""Stages 10-12: majority vote, Chamfer disambiguation of candidate velocities, flow assembly."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dogflow.config import PropagationConfig
+from dogflow.frame import transform_points
+from dogflow.neighbours import Backend, nearest
+
+Array = np.ndarray
+
+
+def majority_vote(
+    labels: Array, radar_idx: Array, radar_dynamic: Array, fraction: float
+) -> tuple[Array, Array]:
+    """Stage 10. labels (N,) int64 lidar clusters (< 0 = none), radar_idx (N,) int64 associated radar point
+    (-1 none), radar_dynamic (M,) bool. Over the unique radar points associated with each cluster, the cluster
+    is dynamic when more than `fraction` of them are dynamic (a tie is static; noise is never dynamic).
+    Returns (dynamic (C,) bool, counts (C, 2) int64 = [dynamic, total]) for clusters 0..C-1."""
+    c = int(labels.max()) + 1 if len(labels) and labels.max() >= 0 else 0
+    counts = np.zeros((c, 2), np.int64)
+    sel = (labels >= 0) & (radar_idx >= 0)
+    if c == 0 or not sel.any():
+        return np.zeros(c, bool), counts
+    m = len(radar_dynamic)
+    key = np.unique(labels[sel] * m + radar_idx[sel])
+    cl, r = key // m, key % m
+    counts[:, 1] = np.bincount(cl, minlength=c)
+    counts[:, 0] = np.bincount(cl, weights=radar_dynamic[r], minlength=c).astype(np.int64)
+    return counts[:, 0] > fraction * counts[:, 1], counts
+
+
+@dataclass(frozen=True, eq=False)
+class Candidates:
+    """Stage 11 inputs/outputs. cluster (Q,) int64, velocity_mps (Q, 3) float64: the unique candidate
+    velocities of each dynamic cluster, sorted by (cluster, vx, vy, vz); cost (Q,) float64 Chamfer cost
+    (nan where the cluster had a single candidate); chosen (C,) int64 row of the chosen candidate (-1 none);
+    velocity_mps per cluster: (C, 3) float64 the chosen velocity (zeros where none)."""
+
+    cluster: Array
+    velocity_mps: Array
+    cost: Array
+    chosen: Array
+    cluster_velocity_mps: Array
+
+    @property
+    def count(self) -> Array:
+        """(C,) int64 candidates per cluster."""
+        return np.bincount(self.cluster, minlength=len(self.chosen)).astype(np.int64)
+
+
+def candidate_velocities(
+    labels: Array,
+    radar_idx: Array,
+    cluster_dynamic: Array,
+    radar_velocity_mps: Array,
+    radar_dynamic: Array,
+    include_static: bool,
+) -> tuple[Array, Array]:
+    """Unique velocities of the radar points associated with each dynamic cluster.
+
+    radar_velocity_mps (M, 3): the cluster velocity of each dynamic radar point (zero if its cluster was
+    dropped or rejected), zero for static ones. Static radar points give the zero vector only with
+    `include_static`. Returns (cluster (Q,) int64, velocity (Q, 3)) sorted lexicographically."""
+    sel = (labels >= 0) & (radar_idx >= 0)
+    sel[sel] = cluster_dynamic[labels[sel]]
+    if not include_static:
+        sel[sel] = radar_dynamic[radar_idx[sel]]
+    if not sel.any():
+        return np.zeros(0, np.int64), np.zeros((0, 3))
+    rows = np.unique(
+        np.column_stack([labels[sel].astype(np.float64), radar_velocity_mps[radar_idx[sel]]]), axis=0
+    )
+    return rows[:, 0].astype(np.int64), rows[:, 1:]
+
+
+def object_flow(points_m: Array, velocity_mps: Array, ego_motion: Array, dt_s: float, compose: str) -> Array:
+    """(N, 3) float64 flow of points moving with velocity_mps (N, 3) (absolute, ego axes), incl. ego motion.
+    "rigid": M (p + v Δt) - p (OpenSceneFlow convention); "additive": (M p - p) + v Δt."""
+    if compose == "rigid":
+        return transform_points(ego_motion, points_m + velocity_mps * dt_s) - points_m
+    return transform_points(ego_motion, points_m) - points_m + velocity_mps * dt_s
+
+
+def disambiguate(
+    points_m: Array,
+    labels: Array,
+    n_clusters: int,
+    cand_cluster: Array,
+    cand_velocity_mps: Array,
+    next_points_m: Array,
+    ego_motion: Array,
+    dt_s: float,
+    config: PropagationConfig,
+    backend: Backend = "kdtree",
+) -> Candidates:
+    """Stage 11. Clusters with one candidate take it; with several, each candidate moves the cluster to
+    p + flow (in the next ego frame) and the one with the smallest one-way Chamfer cost against
+    next_points_m (the next scan's non-ground points) wins; a tie keeps the first in sort order."""
+    q = len(cand_cluster)
+    cost = np.full(q, np.nan)
+    chosen = np.full(n_clusters, -1, np.int64)
+    counts = np.bincount(cand_cluster, minlength=n_clusters)
+    first = np.searchsorted(cand_cluster, np.arange(n_clusters))
+    single = counts == 1
+    chosen[single] = first[single]
+    multi_rows = np.flatnonzero(counts[cand_cluster] > 1)
+    if len(multi_rows):
+        # one query block per (cluster, candidate): the cluster's points moved by that candidate
+        order = np.argsort(labels, kind="stable")
+        sizes = np.bincount(labels[labels >= 0], minlength=n_clusters)
+        starts = np.searchsorted(labels[order], np.arange(n_clusters))
+        rep = sizes[cand_cluster[multi_rows]]
+        row_of = np.repeat(multi_rows, rep)
+        offs = np.arange(len(row_of)) - np.repeat(np.cumsum(rep) - rep, rep)
+        pidx = order[starts[cand_cluster[row_of]] + offs]
+        p = points_m[pidx]
+        moved = p + object_flow(p, cand_velocity_mps[row_of], ego_motion, dt_s, config.flow_compose)
+        if len(next_points_m):
+            d, _ = nearest(moved, next_points_m, np.inf, backend)
+        else:
+            d = np.full(len(moved), np.inf)
+        per = d**2 if config.chamfer_squared else d
+        cost[multi_rows] = np.bincount(row_of, weights=per, minlength=q)[multi_rows]
+        for_min = np.where(np.isnan(cost), np.inf, cost)
+        # first row of the minimum cost within each cluster (rows are sorted by cluster)
+        multi_clusters = np.flatnonzero(counts > 1)
+        best = np.full(n_clusters, np.inf)
+        np.minimum.at(best, cand_cluster[multi_rows], for_min[multi_rows])
+        is_best = np.zeros(q, bool)
+        is_best[multi_rows] = for_min[multi_rows] == best[cand_cluster[multi_rows]]
+        best_rows = np.flatnonzero(is_best)
+        first_best = np.full(n_clusters, q, np.int64)
+        np.minimum.at(first_best, cand_cluster[best_rows], best_rows)
+        chosen[multi_clusters] = first_best[multi_clusters]
+    velocity = np.zeros((n_clusters, 3))
+    has = chosen >= 0
+    velocity[has] = cand_velocity_mps[chosen[has]]
+    return Candidates(cand_cluster, cand_velocity_mps, cost, chosen, velocity)
+
+
+def assemble_flow(
+    points_m: Array, point_velocity_mps: Array, dynamic: Array, ego_motion: Array, dt_s: float, compose: str
+) -> Array:
+    """Stage 12. (N, 3) float64 flow: object flow of dynamic points (their cluster's velocity), ego-motion
+    flow M p - p elsewhere (OpenSceneFlow convention: the flow includes the ego motion)."""
+    v = np.where(dynamic[:, None], point_velocity_mps, 0.0)
+    return object_flow(points_m, v, ego_motion, dt_s, compose)

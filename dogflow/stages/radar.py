@@ -1,0 +1,104 @@
+"""Stages 1-3: radar ego-motion compensation, dynamic classification, CCL clustering."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from dogflow.config import CCLConfig, RadarConfig
+from dogflow.kinematics import sensor_velocities
+from dogflow.neighbours import Backend, pairs_within
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class CompensatedRadar:
+    """Stage 1 output, one row per radar detection.
+
+    los_radar: (M, 3) float64 unit line of sight in the detection's own radar frame.
+    los_ego: (M, 3) float64 the same direction in ego axes (the row A_j of paper Eq. 4).
+    v_meas_mps: (M,) float64 measured range rate (positive receding). sensor_velocity_mps: (M, 3) float64
+    velocity of the detection's radar in ego axes. v_comp_mps: (M,) float64 ego-compensated range rate
+    v_meas + u·v_sensor = the target's own velocity along the line of sight.
+    """
+
+    los_radar: Array
+    los_ego: Array
+    v_meas_mps: Array
+    sensor_velocity_mps: Array
+    v_comp_mps: Array
+
+    @property
+    def v_comp_vector_mps(self) -> Array:
+        """(M, 3) float64 v_comp u in ego axes (paper's CCL velocity feature)."""
+        return self.v_comp_mps[:, None] * self.los_ego
+
+
+def compensate_doppler(
+    points_m: Array,
+    vrel_mps: Array,
+    radar_id: Array,
+    ego_T_radar: Array,
+    ego_motion: Array,
+    dt_s: float,
+    config: RadarConfig,
+) -> CompensatedRadar:
+    """Stage 1. points_m (M, 3) ego frame; vrel_mps (M, 3) v_r u in each radar's frame; radar_id (M,) uint8;
+    ego_T_radar (R, 4, 4); ego_motion (4, 4) = inv(pose_next) @ pose_current; dt_s > 0."""
+    rid = radar_id.astype(np.int64)
+    rot = ego_T_radar[:, :3, :3]  # ego_R_radar
+    origin = ego_T_radar[:, :3, 3]
+    p_radar = np.einsum("mji,mj->mi", rot[rid], points_m - origin[rid])  # radar_R_ego (p - r)
+    norm = np.linalg.norm(p_radar, axis=1, keepdims=True)
+    los_radar = p_radar / np.maximum(norm, 1e-9)
+    los_ego = np.einsum("mij,mj->mi", rot[rid], los_radar)
+    v_meas = np.einsum("mi,mi->m", vrel_mps, los_radar)
+    v_sensor_per_radar = sensor_velocities(ego_motion, dt_s, origin, config.compensation)
+    v_sensor = v_sensor_per_radar[rid] if len(rid) else np.zeros((0, 3))
+    v_comp = v_meas + np.einsum("mi,mi->m", los_ego, v_sensor)
+    return CompensatedRadar(los_radar, los_ego, v_meas, v_sensor, v_comp)
+
+
+def classify_dynamic(comp: CompensatedRadar, config: RadarConfig) -> Array:
+    """Stage 2. (M,) bool: |v_comp| > δ_dyn (norm test) or any |v_comp u_radar|_xyz > δ_dyn (per axis)."""
+    if config.dynamic_test == "norm":
+        return np.abs(comp.v_comp_mps) > config.dynamic_threshold_mps
+    per_axis = np.abs(comp.v_comp_mps[:, None] * comp.los_radar)
+    return (per_axis > config.dynamic_threshold_mps).any(axis=1)
+
+
+def cluster_ccl(
+    points_m: Array,
+    velocity_feature_mps: Array,
+    dynamic: Array,
+    config: CCLConfig,
+    backend: Backend = "kdtree",
+) -> Array:
+    """Stage 3. (M,) int64 cluster label of each radar point: 0..K-1 for dynamic points, -1 for static ones.
+
+    Edges join dynamic points with |Δp| < δ_spatial and |Δv| < δ_velocity (strict, paper Eq. 3), from a
+    sparse radius graph. Labels follow the smallest point index of each component (deterministic).
+    """
+    labels = np.full(len(points_m), -1, np.int64)
+    idx = np.flatnonzero(dynamic)
+    if len(idx) == 0:
+        return labels
+    pairs = pairs_within(points_m[idx], config.spatial_m, backend)
+    if len(pairs):
+        dv = np.linalg.norm(
+            velocity_feature_mps[idx[pairs[:, 0]]] - velocity_feature_mps[idx[pairs[:, 1]]], axis=1
+        )
+        pairs = pairs[dv < config.velocity_mps]
+    n = len(idx)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    # renumber by first appearance so labels do not depend on scipy's internal order
+    _, first, inverse = np.unique(comp, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    labels[idx] = rank[inverse]
+    return labels

@@ -1,0 +1,82 @@
+"""Stages 1-3: compensation, dynamic test, CCL on hand-built detections."""
+
+import numpy as np
+from scipy.linalg import expm
+
+from dogflow.config import CCLConfig, RadarConfig
+from dogflow.stages.radar import classify_dynamic, cluster_ccl, compensate_doppler
+
+
+def _rig():
+    tfs = np.stack([np.eye(4), np.eye(4)])
+    c, s = np.cos(np.pi / 2), np.sin(np.pi / 2)
+    tfs[1, :3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]  # left-looking radar
+    tfs[0, :3, 3] = [6.0, 1.0, 0.8]
+    tfs[1, :3, 3] = [3.0, 1.3, 0.8]
+    return tfs
+
+
+def _motion(v, w, dt):
+    m = np.zeros((4, 4))
+    m[:3, :3] = [[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]
+    m[:3, 3] = v
+    pose1 = expm(m * dt)
+    return np.linalg.inv(pose1)
+
+
+def _measure(points, v_target, rid, tfs, v, w):
+    """vrel = v_r u_radar, v_r = (v_target - v_sensor)·u, v_sensor = v + ω × r (independent of the code)."""
+    out = np.zeros_like(points)
+    for i, (p, vt, k) in enumerate(zip(points, v_target, rid, strict=True)):
+        r = tfs[k, :3, 3]
+        u = (p - r) / np.linalg.norm(p - r)
+        vs = v + np.cross(w, r)
+        out[i] = np.dot(vt - vs, u) * (tfs[k, :3, :3].T @ u)
+    return out
+
+
+def test_static_world_compensates_to_zero_on_a_turning_truck():
+    rng = np.random.default_rng(0)
+    tfs = _rig()
+    v, w, dt = np.array([20.0, 0, 0]), np.array([0, 0, 0.2]), 0.1
+    pts = rng.uniform([10, -20, 0], [60, 20, 2], (50, 3))
+    rid = rng.integers(0, 2, 50)
+    vrel = _measure(pts, np.zeros((50, 3)), rid, tfs, v, w)
+    comp = compensate_doppler(pts, vrel, rid.astype(np.uint8), tfs, _motion(v, w, dt), dt, RadarConfig())
+    np.testing.assert_allclose(comp.v_comp_mps, 0.0, atol=1e-8)
+    assert not classify_dynamic(comp, RadarConfig()).any()
+    # v_ego alone leaves the lever-arm residual u·(ω × r), far above δ_dyn = 0.05 m/s
+    paper = compensate_doppler(
+        pts, vrel, rid.astype(np.uint8), tfs, _motion(v, w, dt), dt, RadarConfig(compensation="ego_velocity")
+    )
+    lever = np.cross(w, tfs[rid, :3, 3])
+    np.testing.assert_allclose(paper.v_comp_mps, -np.einsum("mi,mi->m", comp.los_ego, lever), atol=1e-8)
+    assert classify_dynamic(paper, RadarConfig()).mean() > 0.5
+
+
+def test_moving_target_radial_speed_and_dynamic_tests():
+    tfs = _rig()[:1]
+    pts = np.array([[30.0, 1.0, 0.8], [30.0, 1.0, 0.8], [6.0, 31.0, 0.8]])
+    vt = np.array([[10.0, 0, 0], [0.3, 0.3, 0], [0.0, 0.0, 0.0]])
+    vrel = _measure(pts, vt, np.zeros(3, int), tfs, np.zeros(3), np.zeros(3))
+    comp = compensate_doppler(pts, vrel, np.zeros(3, np.uint8), tfs, np.eye(4), 0.1, RadarConfig())
+    np.testing.assert_allclose(comp.v_comp_mps[:2], [10.0, 0.3], atol=1e-9)
+    assert classify_dynamic(comp, RadarConfig()).tolist() == [True, True, False]
+    released = RadarConfig(dynamic_test="any_component", dynamic_threshold_mps=0.5)
+    assert classify_dynamic(comp, released).tolist() == [True, False, False]
+
+
+def test_ccl_splits_by_space_and_velocity_and_handles_empty():
+    pts = np.array([[0, 0, 0], [2, 0, 0], [4, 0, 0], [20, 0, 0], [21, 0, 0], [4.5, 0, 0]], float)
+    vel = np.array([[5, 0, 0], [5, 0, 0], [5.5, 0, 0], [5, 0, 0], [5, 0, 0], [9, 0, 0]], float)
+    dyn = np.array([True, True, True, True, True, True])
+    lab = cluster_ccl(pts, vel, dyn, CCLConfig())
+    assert lab.tolist() == [0, 0, 0, 1, 1, 2]
+    lab_bf = cluster_ccl(pts, vel, dyn, CCLConfig(), backend="brute_force")
+    assert lab_bf.tolist() == lab.tolist()
+    dyn[3] = False
+    assert cluster_ccl(pts, vel, dyn, CCLConfig()).tolist() == [0, 0, 0, -1, 1, 2]
+    assert (cluster_ccl(pts, vel, np.zeros(6, bool), CCLConfig()) == -1).all()
+    # strict thresholds: exactly 3.0 m apart is not an edge
+    two = cluster_ccl(np.array([[0, 0, 0], [3.0, 0, 0]]), np.zeros((2, 3)), np.ones(2, bool), CCLConfig())
+    assert two.tolist() == [0, 1]

@@ -1,0 +1,59 @@
+"""scenarios.run_dogflow: every pair run, tables, CSV/JSON, estimates written back into the h5."""
+
+import csv
+import json
+
+import h5py
+import numpy as np
+from dogflow_synth import Scene, Vehicle, make_pair
+
+from dogflow.h5io import read_scene, write_scene
+from scenarios.run_dogflow import format_tables, run_frames, run_h5
+
+
+def _frames():
+    scene = Scene((Vehicle((130.0, 3.5), 0.0, (25.0, 0.0)),), lidar_points=12_000, radar_static=200)
+    p = make_pair(scene, seed=5)
+    q = make_pair(scene, seed=6)
+    third = q.next.__class__(
+        p.next.timestamp_us + 100_000,
+        p.next.pose @ np.linalg.inv(p.current.pose) @ p.next.pose,
+        q.next.lidar,
+        q.next.radar,
+        None,
+        q.next.truth,
+        q.next.radar_truth,
+    )
+    return [p.current, p.next, third]
+
+
+def test_run_frames_outputs_and_h5(tmp_path):
+    frames = _frames()
+    h5 = write_scene(tmp_path / "scene.h5", frames)
+    res = run_h5(h5, "released", tmp_path / "out", progress=False)
+    assert res.n_pairs == 2 and len(res.outputs) == 2  # the last frame has no next
+    text = format_tables(res)
+    assert "range-wise" in text and "3 CCL" in text and "released" in text
+    with open(tmp_path / "out" / "flow_metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert any(r["metric"] == "three-way EPE" for r in rows)
+    doc = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert doc["config"]["name"] == "released" and len(doc["seconds_per_pair"]) == 2
+    assert not list((tmp_path / "out").glob("*.partial"))
+    names = sorted(res.outputs)
+    with h5py.File(h5) as f:
+        for name in names:
+            g = f[name]
+            assert g["dogflow"].dtype == np.float32 and g["dogflow"].shape == (len(g["lidar"]), 3)
+            assert g["pc_dynamic_mask"].dtype == bool and "pc_cluster_label" in g
+        last = sorted(f.keys())[-1]
+        assert last not in names and "dogflow" not in f[last]
+    again = read_scene(h5)
+    assert len(again) == 3  # the file stays readable
+
+
+def test_run_without_truth_has_no_flow_rows(tmp_path):
+    frames = [f.__class__(f.timestamp_us, f.pose, f.lidar, f.radar) for f in _frames()]
+    res = run_frames(frames, "paper", None, None, progress=False)
+    assert res.flow_rows == [] and "no lidar ground truth" in format_tables(res)
+    assert all(r.value is None for r in res.stage_rows if r.stage == "2 dynamic radar")
