@@ -25,6 +25,28 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    from scenarios.run_dogflow import format_tables, run_h5
+
+    source = Path(args.input)
+    out = Path(args.out)
+    if source.suffix == ".h5":
+        h5_path = source
+    else:
+        from scenarios.build import build
+        from scenarios.simulate_run import simulate_to_h5
+        from scenarios.spec import load_scenario
+
+        spec = load_scenario(source).with_overrides(frames=args.frames, seed=args.seed)
+        summary = simulate_to_h5(build(spec), out, progress=not args.quiet)
+        print(summary.text())
+        h5_path = summary.h5_path
+    result = run_h5(h5_path, args.preset, out, progress=not args.quiet)
+    print(format_tables(result))
+    print("wrote " + ", ".join(str(p) for p in result.written))
+    return 0
+
+
 def _scenarios(args: argparse.Namespace) -> int:
     from scenarios.spec import LIBRARY, library_names, load_scenario
 
@@ -46,6 +68,15 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, help="override the scenario's seed")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_simulate)
+
+    r = sub.add_parser("run", help="run DoGFlow on a scenario or a scene file; print and write its metrics")
+    r.add_argument("input", help="scenario TOML or library name (simulated first), or an OpenSceneFlow .h5")
+    r.add_argument("--preset", default="paper", choices=("paper", "released"), help="DoGFlow configuration")
+    r.add_argument("--out", default="out", help="output folder for metrics (and the simulated h5)")
+    r.add_argument("--frames", type=int, help="override the scenario's frame count")
+    r.add_argument("--seed", type=int, help="override the scenario's seed")
+    r.add_argument("--quiet", action="store_true", help="no progress bars")
+    r.set_defaults(func=_run)
 
     ls = sub.add_parser("scenarios", help="list the library scenarios")
     ls.set_defaults(func=_scenarios)

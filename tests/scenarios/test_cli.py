@@ -141,3 +141,25 @@ def test_missing_scenario_and_version():
     result = run_testbed("simulate", "no_such_scenario.toml")
     assert result.returncode == 2 and "no such scenario file" in result.stderr
     assert run_testbed("--version").stdout.startswith("testbed ")
+
+
+def test_run_simulates_estimates_and_writes_metrics(tiny, tmp_path):
+    out = tmp_path / "run"
+    result = run_testbed("run", str(tiny), "--out", str(out), "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert "range-wise" in result.stdout and "three-way EPE" in result.stdout
+    assert {"flow_metrics.csv", "stage_metrics.csv", "metrics.json", "tiny.h5"} <= {
+        p.name for p in out.iterdir()
+    }
+    with h5py.File(out / "tiny.h5") as f:
+        first = f[sorted(f.keys(), key=int)[0]]
+        assert first["dogflow"].shape == first["flow"].shape and first["pc_dynamic_mask"].dtype == bool
+    check = subprocess.run(
+        [sys.executable, str(VALIDATOR), str(out / "tiny.h5")], capture_output=True, text=True
+    )
+    assert check.returncode == 0, check.stdout
+
+
+def test_run_on_a_missing_h5_exits_2(tmp_path):
+    result = run_testbed("run", str(tmp_path / "none.h5"))
+    assert result.returncode == 2 and "no such file" in result.stderr and "Traceback" not in result.stderr
