@@ -216,10 +216,9 @@ def format_tables(result: RunResult) -> str:
             lines.append(f"{label:<22}" + "".join(f"{_fmt(get[(*key, b)].value):>{w}}" for b in bins))
         iou = [get.get(("dynamic IoU", "all", "all", b)) for b in bins]
         lines.append(f"{'dynamic IoU':<22}" + "".join(f"{_fmt(r.value if r else None):>{w}}" for r in iou))
-        lines.append(
-            f"{'points (dyn)':<22}"
-            + "".join(f"{get[('range-wise EPE', 'all', 'dynamic', b)].count:>{w}}" for b in bins)
-        )
+        # the "mean" column averages bins; its count (bins with data) is not a point count
+        counts = [("" if b == "mean" else get[("range-wise EPE", "all", "dynamic", b)].count) for b in bins]
+        lines.append(f"{'points (dyn)':<22}" + "".join(f"{c:>{w}}" for c in counts))
         lines.append("")
         for r in rows:
             if r.metric == "three-way EPE":
