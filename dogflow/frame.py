@@ -72,8 +72,16 @@ def check_rigid(name: str, transform: Array) -> None:
 
 
 def transform_points(dst_T_src: Array, points_m: Array) -> Array:
-    """Apply a (4, 4) transform to (N, 3) points; returns (N, 3) float64."""
-    return points_m @ dst_T_src[:3, :3].T + dst_T_src[:3, 3]
+    """Apply a (4, 4) transform to (N, 3) points; returns (N, 3) float64.
+
+    Written out per component: a (N, 3) @ (3, 3) product goes through BLAS, which is slower at K = 3.
+    """
+    r, t = dst_T_src[:3, :3], dst_T_src[:3, 3]
+    x, y, z = points_m[:, 0], points_m[:, 1], points_m[:, 2]
+    out = np.empty((len(points_m), 3))
+    for i in range(3):
+        out[:, i] = r[i, 0] * x + r[i, 1] * y + r[i, 2] * z + t[i]
+    return out
 
 
 def ego_motion_flow(points_m: Array, ego_motion: Array) -> Array:
