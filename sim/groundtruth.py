@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dogflow.frame import LidarTruth, ego_motion_flow
+from dogflow.frame import LidarTruth, ego_motion_flow, transform_points
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -43,6 +43,13 @@ def object_motion(
     return velocity, displacement
 
 
+def _inverse_rotation(world_T_ego: Array) -> Array:
+    """(4, 4) rotation taking world-axes vectors to ego axes."""
+    out = np.eye(4)
+    out[:3, :3] = world_T_ego[:3, :3].T
+    return out
+
+
 def lidar_truth(
     scene: Scene,
     object_index: Array,
@@ -64,7 +71,7 @@ def lidar_truth(
     """
     velocity, displacement = object_motion(scene, object_index, world_true_m, times_s, dt_s)
     ego_motion = np.linalg.inv(next_pose) @ pose
-    flow = ego_motion_flow(stored_m, ego_motion) + displacement @ next_pose[:3, :3]
+    flow = ego_motion_flow(stored_m, ego_motion) + transform_points(_inverse_rotation(next_pose), displacement)
     hit = object_index >= 0
     safe = np.where(hit, object_index, 0)
     is_clutter = clutter_kind != 0
@@ -74,6 +81,6 @@ def lidar_truth(
         category=np.where(hit, scene.categories[safe], 0).astype(np.uint8),
         instance_id=np.where(hit, scene.instance_ids[safe], 0).astype(np.int32),
         is_ground=hit & scene.is_ground[safe],
-        velocity_mps=(velocity @ pose[:3, :3]).astype(np.float32),
+        velocity_mps=transform_points(_inverse_rotation(pose), velocity).astype(np.float32),
         clutter_kind=clutter_kind.astype(np.uint8),
     )
