@@ -71,7 +71,8 @@ def lidar_truth(
     """
     velocity, displacement = object_motion(scene, object_index, world_true_m, times_s, dt_s)
     ego_motion = np.linalg.inv(next_pose) @ pose
-    flow = ego_motion_flow(stored_m, ego_motion) + transform_points(_inverse_rotation(next_pose), displacement)
+    residual = transform_points(_inverse_rotation(next_pose), displacement)
+    flow = ego_motion_flow(stored_m, ego_motion) + residual
     hit = object_index >= 0
     safe = np.where(hit, object_index, 0)
     is_clutter = clutter_kind != 0
