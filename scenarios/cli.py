@@ -13,6 +13,8 @@ from pathlib import Path
 from dogflow import __version__
 from dogflow.errors import InputError
 
+DEMO_SCENARIO = "highway_convoy"
+
 
 def _simulate(args: argparse.Namespace) -> int:
     from scenarios.build import build
@@ -47,6 +49,12 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _demo(args: argparse.Namespace) -> int:
+    """The main job on the embedded default scenario: simulate the motorway, run DoGFlow, report."""
+    args.input, args.preset, args.seed = DEMO_SCENARIO, "paper", None
+    return _run(args)
+
+
 def _scenarios(args: argparse.Namespace) -> int:
     from scenarios.spec import LIBRARY, library_names, load_scenario
 
@@ -77,6 +85,12 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
     r.set_defaults(func=_run)
+
+    d = sub.add_parser("demo", help=f"simulate the {DEMO_SCENARIO} library scenario and run DoGFlow on it")
+    d.add_argument("--out", default="out", help="output folder (default: out)")
+    d.add_argument("--frames", type=int, default=5, help="frames to simulate (default: 5)")
+    d.add_argument("--quiet", action="store_true", help="no progress bars")
+    d.set_defaults(func=_demo)
 
     ls = sub.add_parser("scenarios", help="list the library scenarios")
     ls.set_defaults(func=_scenarios)
