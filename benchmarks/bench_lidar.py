@@ -78,9 +78,7 @@ def main() -> None:
         points.append(len(frame.lidar))
     n_rays = len(o)
     sim_ms, raw_ms = 1e3 * statistics.median(sim_times), 1e3 * statistics.median(raw_times)
-    print(
-        f"{args.scenario}, rig {built.rig.name}: {len(built.rig.lidars)} lidars, {n_rays:,} rays/frame"
-    )
+    print(f"{args.scenario}, rig {built.rig.name}: {len(built.rig.lidars)} lidars, {n_rays:,} rays/frame")
     print(f"{'':28s}{'median ms':>12s}")
     print(f"{'raw ray cast (reference)':28s}{raw_ms:12.1f}")
     print(f"{'simulated lidar frame':28s}{sim_ms:12.1f}")

@@ -61,10 +61,7 @@ class EvalConfig:
 
 
 def range_bin_labels(edges: tuple[float, ...]) -> list[str]:
-    return [
-        f"{lo:g}-{hi:g}" if math.isfinite(hi) else f"{lo:g}+"
-        for lo, hi in itertools.pairwise(edges)
-    ]
+    return [f"{lo:g}-{hi:g}" if math.isfinite(hi) else f"{lo:g}+" for lo, hi in itertools.pairwise(edges)]
 
 
 def _summaries(labels: list[str]) -> list[tuple[str, list[str]]]:

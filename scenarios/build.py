@@ -16,9 +16,11 @@ from scenarios.spec import ScenarioSpec
 from sim import assets
 from sim.lidar import Timing
 from sim.motion import RigidMotion
+from sim.radar import RadarConfig
 from sim.rig import Rig, rig_preset
 from sim.scene import ReflectorPlane, Scene, SceneObject
 from sim.simulate import SimConfig
+from sim.weather import Weather, weather_preset
 
 TRAILER_OFFSET_M = -8.0  # semi-trailer centre behind the tractor centre (13.6 m trailer, kingpin overlap)
 
@@ -154,9 +156,7 @@ def _rig(spec: ScenarioSpec) -> Rig:
     return rig
 
 
-def _weather(spec: ScenarioSpec) -> Any:
-    from sim.weather import Weather, weather_preset
-
+def _weather(spec: ScenarioSpec) -> Weather:
     w = dict(spec.weather)
     preset = w.pop("preset")
     try:
@@ -187,16 +187,11 @@ def build(spec: ScenarioSpec) -> BuiltScenario:
         e["accel_mps2"],
     )
     sim_cfg = spec.simulation
-    fields = {f.name for f in dataclasses.fields(SimConfig)}
-    extra: dict[str, Any] = {}
-    if "weather" in fields:
-        extra["weather"] = _weather(spec)
-    if "radar" in fields:
-        extra["radar"] = apply_overrides(SimConfig().radar, spec.radar, "radar", spec.source)  # type: ignore[attr-defined]
     config = SimConfig(
         timing=Timing(sim_cfg["timing"]),
         backend=sim_cfg["backend"],
         clutter_flow_valid=sim_cfg["clutter_flow_valid"],
-        **extra,
+        weather=_weather(spec),
+        radar=apply_overrides(RadarConfig(), spec.radar, "radar", spec.source),
     )
     return BuiltScenario(spec, Scene(tuple(objects), ego, tuple(reflectors)), _rig(spec), config)

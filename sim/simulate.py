@@ -6,17 +6,19 @@ content does not depend on which frames were simulated before it, on resuming, o
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from dogflow.frame import ClutterKind, Frame, LidarScan, LidarTruth, RadarScan
+from dogflow.frame import ClutterKind, Frame, LidarScan, LidarTruth
 from sim.groundtruth import lidar_truth
 from sim.lidar import Timing, detect, hard_target_returns, sweep_rays
 from sim.materials import reflectivity_of
+from sim.radar import RadarConfig, simulate_radars
 from sim.raycast import make_caster
 from sim.rig import Rig
 from sim.scene import Scene
+from sim.weather import CLEAR, Weather, apply_lidar_weather
 
 Array = np.ndarray
 
@@ -26,11 +28,15 @@ class SimConfig:
     """timing: ray timing and stored frame (sim.lidar.Timing). backend: ray-casting backend.
     clutter_flow_valid: weather clutter counts as valid static background (True, the TruckScenes view) or
     is excluded from evaluation via flow_is_valid (False).
+    weather: fog / rain / snow (sim.weather.Weather); clear by default (the lidar's clear-weather path).
+    radar: the 4D radar model (sim.radar.RadarConfig), shared by every radar of the rig.
     """
 
     timing: Timing = Timing.RAW
     backend: str = "embree"
     clutter_flow_valid: bool = True
+    weather: Weather = CLEAR
+    radar: RadarConfig = field(default_factory=RadarConfig)
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,14 +80,26 @@ class Simulator:
         """Generator of frame k, sensor index (lidars 0.., radars 100..), and a stream per model."""
         return np.random.default_rng([self.seed, k, sensor, stream])
 
-    def lidar_sweep(self, index: int, frame_time_s: float, rng: np.random.Generator) -> LidarSweep:
+    def lidar_sweep(
+        self,
+        index: int,
+        frame_time_s: float,
+        rng: np.random.Generator,
+        weather_rng: np.random.Generator | None = None,
+    ) -> LidarSweep:
+        """One sweep of lidar `index`; `rng` draws detection noise, `weather_rng` the weather's particles."""
         mounted = self.rig.lidars[index]
         spec = mounted.spec
         rays = sweep_rays(mounted, self.scene.ego, frame_time_s, self.config.timing)
         hits = self.caster.cast(rays.origins_m, rays.directions, rays.times_s, spec.max_range_m)
-        returns = hard_target_returns(
-            spec, hits, reflectivity_of(self.scene.hit_material(hits.object_index, hits.triangle_index))
-        )
+        reflectivity = reflectivity_of(self.scene.hit_material(hits.object_index, hits.triangle_index))
+        weather = self.config.weather
+        if weather.is_clear:
+            returns = hard_target_returns(spec, hits, reflectivity)
+        else:
+            if weather_rng is None:
+                raise ValueError("lidar_sweep: weather other than clear needs a weather_rng")
+            returns = apply_lidar_weather(spec, weather, rays, hits, reflectivity, weather_rng)
         det = detect(spec, returns, rng)
         d = det.detected
         o, u, t = rays.origins_m[d], rays.directions[d], rays.times_s[d]
@@ -101,7 +119,10 @@ class Simulator:
         ego = self.scene.ego
         pose = ego.pose(np.array([t]))[0]
         next_pose = ego.pose(np.array([t + self.dt_s]))[0]
-        sweeps = [self.lidar_sweep(i, t, self.rng(k, i)) for i in range(len(self.rig.lidars))]
+        sweeps = [
+            self.lidar_sweep(i, t, self.rng(k, i), self.rng(k, i, stream=1))
+            for i in range(len(self.rig.lidars))
+        ]
         lidar_id = np.concatenate([np.full(len(s.times_s), i, np.uint8) for i, s in enumerate(sweeps)])
         sweep = LidarSweep(
             *(np.concatenate([getattr(s, f) for s in sweeps]) for f in LidarSweep.__dataclass_fields__)
@@ -125,13 +146,23 @@ class Simulator:
             sweep.clutter_kind,
             self.config.clutter_flow_valid,
         )
+        radar, radar_truth = simulate_radars(
+            self.scene,
+            self.caster,
+            self.rig,
+            t,
+            self.config.radar,
+            lambda i, stream: self.rng(k, 100 + i, stream),
+            self.config.weather.rain_rate_mmph,
+        )
         return Frame(
             timestamp_us=self.timestamp_us(t),
             pose=pose,
             lidar=scan,
-            radar=RadarScan.empty(self.rig.ego_T_radar),
+            radar=radar,
             ego_motion=np.linalg.inv(next_pose) @ pose,
             truth=truth,
+            radar_truth=radar_truth,
         )
 
 

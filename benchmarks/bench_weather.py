@@ -1,0 +1,101 @@
+"""Weather cost: the same lidar frame in clear weather and in every weather preset, side by side in one run.
+
+    python benchmarks/bench_weather.py [--frames N] [--rig truckscenes|minimal]
+
+Scene: sim.weather.figure.highway_scene (motorway, truck, cars, guardrails); rig: TruckScenes-like (6 lidars,
+283k rays per frame). Two measurements of wall time, clear and weather interleaved frame by frame on the
+same frames, seed and ray caster (so both see the same machine load; medians over the frames):
+  frame   `Simulator.frame` (ray casting, returns, detection, ground truth of every point): median ms and
+          the ratio weather / clear. Weather that adds points (the fog shell) also adds their ground truth.
+  model   the weather model alone: `apply_lidar_weather` vs the clear `hard_target_returns` on the same
+          rays and hits of all lidars, as a fraction of the clear frame time ("adds").
+Target: the weather adds at most 50 % to a lidar frame. Prints; asserts nothing about time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from sim.lidar import hard_target_returns, sweep_rays
+from sim.materials import reflectivity_of
+from sim.rig import minimal_rig, truckscenes_rig
+from sim.simulate import SimConfig, Simulator
+from sim.weather import CLEAR, WEATHER_PRESETS, Weather, apply_lidar_weather
+from sim.weather.figure import highway_scene
+
+
+def timed(fn, *args):  # type: ignore[no-untyped-def]
+    """(wall seconds, result), after a pause that lets Embree's worker threads go idle (as bench_lidar)."""
+    time.sleep(0.2)
+    start = time.perf_counter()
+    out = fn(*args)
+    return time.perf_counter() - start, out
+
+
+def model_seconds(sim: Simulator, weather: Weather, k: int) -> tuple[float, float]:
+    """Seconds of the clear return model and of the weather model on the same rays and hits of frame k."""
+    t = sim.frame_time_s(k)
+    clear_s = weather_s = 0.0
+    for i, mounted in enumerate(sim.rig.lidars):
+        rays = sweep_rays(mounted, sim.scene.ego, t, sim.config.timing)
+        hits = sim.caster.cast(rays.origins_m, rays.directions, rays.times_s, mounted.spec.max_range_m)
+        refl = reflectivity_of(sim.scene.hit_material(hits.object_index, hits.triangle_index))
+        dt, _ = timed(hard_target_returns, mounted.spec, hits, refl)
+        clear_s += dt
+        dt, _ = timed(apply_lidar_weather, mounted.spec, weather, rays, hits, refl, sim.rng(k, i, 1))
+        weather_s += dt
+    return clear_s, weather_s
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=5)
+    ap.add_argument("--rig", choices=("truckscenes", "minimal"), default="truckscenes")
+    args = ap.parse_args()
+    rig = truckscenes_rig() if args.rig == "truckscenes" else minimal_rig()
+    scene = highway_scene()
+    clear = Simulator(scene, rig, 0, SimConfig(weather=CLEAR))
+    clear.frame(0)  # build the ray caster and warm caches
+    rays = sum(len(sweep_rays(m, scene.ego, 0.0, clear.config.timing)) for m in rig.lidars)
+    print(
+        f"highway scene, rig {rig.name}: {len(rig.lidars)} lidars, {rays:,} rays/frame, {args.frames} frames"
+    )
+    print(
+        f"{'weather':15s}{'clear ms':>9s}{'frame ms':>9s}{'ratio':>7s}{'model ms':>9s}{'adds':>7s}"
+        f"{'points':>9s}{'clutter':>9s}"
+    )
+    worst_frame = worst_model = 0.0
+    for name, weather in WEATHER_PRESETS.items():
+        if weather.is_clear:
+            continue
+        sim = Simulator(scene, rig, 0, SimConfig(weather=weather))
+        sim.caster = clear.caster  # the same scene: share the built BVHs, time only the frame
+        sim.frame(0)  # build the weather tables once (cached per lidar and weather)
+        c_times, w_times, c_model, w_model, points, clutter = [], [], [], [], [], []
+        for k in range(args.frames):
+            dt, _ = timed(clear.frame, k)
+            c_times.append(dt)
+            dt, f = timed(sim.frame, k)
+            w_times.append(dt)
+            points.append(len(f.lidar))
+            clutter.append(int(np.count_nonzero(f.truth.clutter_kind)))
+            a, b = model_seconds(sim, weather, k)
+            c_model.append(a)
+            w_model.append(b)
+        c_ms, w_ms = 1e3 * statistics.median(c_times), 1e3 * statistics.median(w_times)
+        model_ms = 1e3 * (statistics.median(w_model) - statistics.median(c_model))
+        worst_frame, worst_model = max(worst_frame, w_ms / c_ms), max(worst_model, model_ms / c_ms)
+        print(
+            f"{name:15s}{c_ms:9.1f}{w_ms:9.1f}{w_ms / c_ms:7.2f}{model_ms:9.1f}{100 * model_ms / c_ms:6.0f}%"
+            f"{statistics.median(points):9,.0f}{statistics.median(clutter):9,.0f}"
+        )
+    print(f"largest frame ratio weather / clear: {worst_frame:.2f}; largest model share: {worst_model:.0%}")
+    print("target: weather adds <= 50 % to a lidar frame (ratio <= 1.5)")
+
+
+if __name__ == "__main__":
+    main()

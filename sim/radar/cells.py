@@ -1,0 +1,153 @@
+"""Resolution cells: returns sharing a (range, azimuth, elevation, Doppler) cell merge into one detection.
+
+Cell grid (all in the sensor frame, indices by floor):
+    range      i_r = floor(R / dR)                     dR = 0.22 m             [ARS548]
+    azimuth    i_a = floor(sin(az) / d_sin)            d_sin = 1.2 deg in rad: the beam is uniform in
+                                                       sin(az), so the cell is d_sin / cos(az) wide
+                                                       (1.20 deg at boresight, 1.70 deg at 45 deg)
+    elevation  i_e = floor(el / d_el)                  d_el = 2.3 deg          [ARS548]
+    Doppler    i_v = floor((v_meas + v_max) / dv)      v_meas aliased into [-v_max, v_max), dv [FMCW]
+Scatterers in one cell merge into one detection: its mean SNR is the sum of theirs (incoherent sum), its
+range, direction and Doppler are their power-weighted means, and its ground truth is that of the strongest
+contributor (`dominant`). Two returns farther apart than one cell in any coordinate therefore never merge;
+returns in the same cell always do, so objects side by side at the same range and speed merge when their
+nearest parts share azimuth cells. Vectorised: integer keys, np.unique, bincount.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.radar.config import RadarConfig
+
+Array = np.ndarray
+
+# bit layout of a cell key: range | azimuth | elevation | Doppler (signed indices offset to be >= 0)
+_DOPPLER_BITS = 17
+_ELEVATION_BITS = 12
+_AZIMUTH_BITS = 12
+_OFFSET_E = 1 << (_ELEVATION_BITS - 1)
+_OFFSET_A = 1 << (_AZIMUTH_BITS - 1)
+
+
+def cell_indices(
+    config: RadarConfig, range_m: Array, azimuth_rad: Array, elevation_rad: Array, v_meas_mps: Array
+) -> Array:
+    """(N, 4) int64 cell indices (range, azimuth, elevation, Doppler) of N returns (see module docstring)."""
+    return np.column_stack(
+        _indices(config, range_m, np.sin(azimuth_rad), elevation_rad, np.asarray(v_meas_mps))
+    )
+
+
+def _indices(
+    config: RadarConfig, range_m: Array, sin_az: Array, elevation_rad: Array, v_meas_mps: Array
+) -> tuple[Array, Array, Array, Array]:
+    i_r = np.floor(np.asarray(range_m) / config.range_resolution_m).astype(np.int64)
+    i_a = np.floor(sin_az / np.deg2rad(config.azimuth_resolution_deg)).astype(np.int64)
+    i_e = np.floor(np.asarray(elevation_rad) / np.deg2rad(config.elevation_resolution_deg)).astype(np.int64)
+    i_v = np.floor((v_meas_mps + config.v_max_mps) / config.doppler_resolution_mps).astype(np.int64)
+    return i_r, i_a, i_e, np.clip(i_v, 0, config.doppler_bins - 1)
+
+
+def pack(indices: Array) -> Array:
+    """(N,) int64 keys of (N, 4) cell indices; key order is range-major."""
+    return _pack(*indices.T)
+
+
+def _pack(i_r: Array, i_a: Array, i_e: Array, i_v: Array) -> Array:
+    key = i_r << (_AZIMUTH_BITS + _ELEVATION_BITS + _DOPPLER_BITS)
+    key |= (i_a + _OFFSET_A) << (_ELEVATION_BITS + _DOPPLER_BITS)
+    key |= (i_e + _OFFSET_E) << _DOPPLER_BITS
+    return key | i_v
+
+
+@dataclass(frozen=True, eq=False)
+class Cells:
+    """C occupied cells: key (C,) int64; snr (C,) summed mean SNR; range_m, azimuth_rad, elevation_rad,
+    radial_velocity_mps (C,) power-weighted means (Doppler aliased); dominant (C,) int64 index of the
+    strongest contributing scatterer; count (C,) scatterers merged."""
+
+    key: Array
+    snr: Array
+    range_m: Array
+    azimuth_rad: Array
+    elevation_rad: Array
+    radial_velocity_mps: Array
+    dominant: Array
+    count: Array
+
+    def __len__(self) -> int:
+        return len(self.key)
+
+
+def merge(config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Array, snr: Array) -> Cells:
+    """Merge N returns by cell.
+
+    range_m (N,), sensor-frame unit direction (N, 3), aliased v_meas_mps (N,), mean SNR (N,) linear.
+    Cells come out in key order (range-major); ties for the dominant scatterer go to the later index.
+    """
+    n = len(range_m)
+    if n == 0:
+        z = np.zeros(0)
+        zi = np.zeros(0, np.int64)
+        return Cells(zi, z, z, z, z, z, zi, zi)
+    ux, uy, uz = direction[:, 0], direction[:, 1], direction[:, 2]
+    sin_az = uy / np.maximum(np.hypot(ux, uy), 1e-300)
+    el = np.arcsin(np.clip(uz, -1.0, 1.0))
+    keys = _pack(*_indices(config, range_m, sin_az, el, v_meas_mps))
+    key, inv = np.unique(keys, return_inverse=True)
+    c = len(key)
+    total = np.bincount(inv, snr, c)
+    mean_r = np.bincount(inv, snr * range_m, c) / total
+    mean_v = np.bincount(inv, snr * v_meas_mps, c) / total
+    mx, my, mz = (np.bincount(inv, snr * comp, c) for comp in (ux, uy, uz))
+    norm = np.sqrt(mx * mx + my * my + mz * mz)
+    strongest = np.zeros(c)
+    np.maximum.at(strongest, inv, snr)
+    rows = np.flatnonzero(snr == strongest[inv])
+    dominant = np.empty(c, dtype=np.int64)
+    dominant[inv[rows]] = rows
+    return Cells(
+        key=key,
+        snr=total,
+        range_m=mean_r,
+        azimuth_rad=np.arctan2(my, mx),
+        elevation_rad=np.arcsin(np.clip(mz / norm, -1.0, 1.0)),
+        radial_velocity_mps=mean_v,
+        dominant=dominant,
+        count=np.bincount(inv, minlength=c),
+    )
+
+
+_STEP_A = 1 << (_ELEVATION_BITS + _DOPPLER_BITS)
+_STEP_R = 1 << (_AZIMUTH_BITS + _ELEVATION_BITS + _DOPPLER_BITS)
+_PEAK_OFFSETS = np.array(
+    [
+        dr * _STEP_R + da * _STEP_A + dv
+        for dr in (-1, 0, 1)
+        for da in (-1, 0, 1)
+        for dv in (-1, 0, 1)
+        if (dr, da, dv) != (0, 0, 0)
+    ],
+    dtype=np.int64,
+)
+
+
+def local_maxima(sorted_keys: Array, power: Array) -> Array:
+    """(D,) bool: a detected cell is a peak, i.e. no detected cell of its 3 x 3 x 3 (range, azimuth, Doppler)
+    neighbourhood in the same elevation cell is stronger (ties go to the smaller key).
+
+    sorted_keys (D,) int64 strictly increasing keys of the detected cells, power (D,) their measured power.
+    Peak search on the range-Doppler(-angle) spectrum: the weaker cells around a peak are its mainlobe.
+    """
+    d = len(sorted_keys)
+    if d < 2:
+        return np.ones(d, dtype=bool)
+    query = sorted_keys[:, None] + _PEAK_OFFSETS[None, :]
+    idx = np.minimum(np.searchsorted(sorted_keys, query), d - 1)
+    found = sorted_keys[idx] == query
+    other = power[idx]
+    stronger = (other > power[:, None]) | ((other == power[:, None]) & (_PEAK_OFFSETS < 0)[None, :])
+    return ~(found & stronger).any(axis=1)

@@ -1,0 +1,211 @@
+"""Detection: RCS by material and incidence, the radar equation, Swerling fluctuation, CA-CFAR, false alarms.
+
+Radar equation [RADEQ] (sim.radar.config): the mean SNR of a scatterer of RCS sigma at range R is
+    SNR = K sigma / R^4 * 10^(-(L_az(az) + L_el(el) + L_hp(R) + L_rain) / 10),
+    K = P_t G_t G_r lambda^2 (N_chirps N_tx T_c) N_rx / ((4 pi)^3 k T0 F L)
+(`RadarConfig.snr_per_m2_at_1m`), with a two-way antenna pattern loss quadratic in angle, the IF high-pass
+filter of FMCW receivers (beat frequency proportional to range; an order-n filter with |H|^2 = x^2n/(1+x^2n),
+x = R / R_corner, flattens the R^-4 law below the corner and keeps near-range road clutter from saturating
+the detection list) and the two-way rain loss of ITU-R P.838-3 (sim.radar.rain) over the echo's path.
+
+Detection of a resolution cell [CFAR]: the cell's mean SNR s is the sum over the scatterers in it
+(incoherent sum: random relative phases); its target power fluctuates per scan (Swerling case 0: steady;
+1: exponential, chi^2 with 2 dof; 3: chi^2 with 4 dof) and adds to complex Gaussian noise of unit power:
+    P = |sqrt(S) e^{i phi} + n|^2,  S = s X,  X ~ Gamma(k, 1/k),  n ~ CN(0, 1)
+(for Swerling 1 this is exactly exponential with mean 1 + s, drawn as such).
+A cell-averaging CFAR with N reference cells sums Z ~ Gamma(N, 1) noise powers and detects when
+P > T Z, T = P_fa^(-1/N) - 1, so a noise-only cell is detected with probability P_fa exactly, and a
+Swerling-1 cell with P_d = (1 + T / (1 + s))^(-N) (`detection_probability_swerling1`, the oracle).
+The measured SNR is P / (Z / N) - 1 (what the radar knows), used for accuracy and the reported RCS.
+
+False alarms: the CFAR runs on the range-Doppler map, range_bins x doppler_bins cells per scan, so the number
+of noise detections is Poisson with mean P_fa x that count; each gets a uniformly random cell, an angle
+uniform over the (range-dependent) FoV outside the blind sectors, and the power of a noise cell that crossed
+the threshold, P = T Z + E with E ~ Exp(1) (memorylessness of the exponential).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from sim.materials import RadarClass
+from sim.radar.config import RadarConfig
+from sim.radar.measurement import elevation_limit_rad, in_blind_sector
+from sim.radar.rain import path_loss_db
+
+Array = np.ndarray
+
+
+@lru_cache(maxsize=64)
+def scattering_table(config: RadarConfig) -> Array:
+    """(C, 4) float64 per RadarClass: gamma (linear), cos exponent, glint (linear), glint width (rad).
+
+    Cached per configuration (read-only)."""
+    table = np.zeros((max(RadarClass) + 1, 4))
+    table[:, 3] = 1.0
+    for cls in RadarClass:
+        model = config.scattering(cls)
+        if model is None:
+            continue
+        glint = 0.0 if model.glint_db == -np.inf else 10.0 ** (model.glint_db / 10.0)
+        table[cls] = (
+            10.0 ** (model.gamma_db / 10.0),
+            model.cos_exponent,
+            glint,
+            np.deg2rad(model.glint_width_deg),
+        )
+    table.setflags(write=False)
+    return table
+
+
+def patch_rcs_m2(
+    config: RadarConfig, radar_class: Array, cos_incidence: Array, projected_area_m2: Array
+) -> Array:
+    """(N,) RCS of surface patches: A_proj gamma cos^p (1 + glint exp(-(theta / w)^2)), see ScatteringModel.
+
+    radar_class (N,) uint8 RadarClass, cos_incidence (N,) in [0, 1], projected_area_m2 (N,) = R^2 dOmega.
+    """
+    table = scattering_table(config)
+    c = np.clip(cos_incidence, 0.0, 1.0)
+    out = np.zeros(len(c))
+    for cls in np.unique(radar_class):
+        gamma, p, glint, width = table[cls]
+        if gamma == 0.0:
+            continue
+        rows = np.flatnonzero(radar_class == cls)
+        cc = c[rows]
+        value = gamma * projected_area_m2[rows]
+        if p != 0.0:
+            value *= cc if p == 1.0 else cc**p
+        if glint > 0.0:
+            value *= 1.0 + glint * np.exp(-((np.arccos(cc) / width) ** 2))
+        out[rows] = value
+    return out
+
+
+def antenna_loss_db(config: RadarConfig, azimuth_rad: Array, elevation_rad: Array) -> Array:
+    """(N,) two-way antenna pattern loss, quadratic in angle, `*_loss_at_edge_db` at the FoV edges."""
+    a = np.asarray(azimuth_rad) / np.deg2rad(config.azimuth_fov_deg)
+    e = np.asarray(elevation_rad) / np.deg2rad(config.elevation_fov_deg)
+    return config.azimuth_loss_at_edge_db * a**2 + config.elevation_loss_at_edge_db * e**2
+
+
+def antenna_gain(config: RadarConfig, azimuth_rad: Array, elevation_rad: Array) -> Array:
+    """(N,) two-way pattern gain 10^(-loss/10) relative to boresight, in (0, 1]."""
+    return 10.0 ** (-0.1 * antenna_loss_db(config, azimuth_rad, elevation_rad))
+
+
+def highpass_gain(config: RadarConfig, range_m: Array) -> Array:
+    """(N,) power response of the IF high-pass filter: |H|^2 = x^2n / (1 + x^2n), x = R / R_corner."""
+    if config.if_highpass_order == 0 or config.if_highpass_corner_m == 0.0:
+        return np.ones(np.shape(range_m))
+    x2n = (np.asarray(range_m) / config.if_highpass_corner_m) ** (2 * config.if_highpass_order)
+    return x2n / (1.0 + x2n)
+
+
+def highpass_loss_db(config: RadarConfig, range_m: Array) -> Array:
+    """(N,) loss of the IF high-pass filter in dB (beat frequency is proportional to range)."""
+    return -10.0 * np.log10(np.maximum(highpass_gain(config, range_m), 1e-300))
+
+
+def mean_snr(
+    config: RadarConfig,
+    rcs_m2: Array,
+    range_m: Array,
+    azimuth_rad: Array | None,
+    elevation_rad: Array | None,
+    path_length_m: Array,
+    rain_rate_mmph: float,
+    pattern_gain: Array | None = None,
+) -> Array:
+    """(N,) mean SNR (linear) of scatterers: radar equation, antenna pattern, IF high-pass at the apparent
+    range, rain over the echo's path. `pattern_gain` (N,) replaces the pattern computed from the angles."""
+    r = np.asarray(range_m)
+    if pattern_gain is None:
+        assert azimuth_rad is not None and elevation_rad is not None
+        gain = antenna_gain(config, azimuth_rad, elevation_rad)
+    else:
+        gain = pattern_gain
+    snr = config.snr_per_m2_at_1m * rcs_m2 * gain * highpass_gain(config, r) / (r * r) ** 2
+    if rain_rate_mmph > 0:
+        snr = snr * 10.0 ** (-0.1 * path_loss_db(path_length_m, rain_rate_mmph))
+    return snr
+
+
+def reported_rcs_dbsm(
+    config: RadarConfig, snr: Array, range_m: Array, azimuth_rad: Array, elevation_rad: Array
+) -> Array:
+    """(N,) RCS the radar reports: the radar equation inverted at the measured SNR, range and angles.
+
+    The radar knows its own pattern but not the rain, so rain lowers the reported RCS.
+    """
+    gain = antenna_gain(config, azimuth_rad, elevation_rad) * highpass_gain(config, range_m)
+    sigma = np.maximum(snr, 1e-12) * np.asarray(range_m) ** 4 / (config.snr_per_m2_at_1m * gain)
+    return 10.0 * np.log10(sigma)
+
+
+def detection_probability_swerling1(config: RadarConfig, snr: Array) -> Array:
+    """(N,) analytic CA-CFAR detection probability of a Swerling-1 cell of mean SNR (N,): (1 + T/(1+s))^-N."""
+    t = config.cfar_threshold_factor
+    return (1.0 + t / (1.0 + np.asarray(snr))) ** (-config.cfar_reference_cells)
+
+
+@dataclass(frozen=True, eq=False)
+class CellDetection:
+    """Outcome of the CFAR test of C cells: detected (C,) bool, measured SNR (C,) linear."""
+
+    detected: Array
+    measured_snr: Array
+
+
+def detect_cells(config: RadarConfig, snr: Array, rng: np.random.Generator) -> CellDetection:
+    """Swerling fluctuation + complex noise + CA-CFAR for cells of mean SNR (C,); fixed draw order."""
+    n = len(snr)
+    k = config.swerling_case
+    if k == 1:  # |sqrt(s X) e^{i phi} + n|^2 with X ~ Exp(1) is exponential with mean 1 + s: one draw
+        power = (1.0 + np.asarray(snr)) * rng.standard_exponential(n)
+    else:
+        strength = np.asarray(snr, dtype=np.float64) if k == 0 else snr * rng.gamma(2.0, 0.5, n)
+        noise = rng.standard_normal((n, 2)) * np.sqrt(0.5)
+        power = (np.sqrt(strength) + noise[:, 0]) ** 2 + noise[:, 1] ** 2
+    reference = rng.gamma(config.cfar_reference_cells, 1.0, n)
+    detected = power > config.cfar_threshold_factor * reference
+    measured = np.maximum(power / (reference / config.cfar_reference_cells) - 1.0, 1e-3)
+    return CellDetection(detected, measured)
+
+
+@dataclass(frozen=True, eq=False)
+class FalseAlarms:
+    """F noise detections: true-cell geometry (sensor frame) and measured SNR, all (F,)."""
+
+    range_m: Array
+    azimuth_rad: Array
+    elevation_rad: Array
+    radial_velocity_mps: Array
+    measured_snr: Array
+
+    def __len__(self) -> int:
+        return len(self.range_m)
+
+
+def false_alarms(config: RadarConfig, rng: np.random.Generator) -> FalseAlarms:
+    """CFAR false alarms of one scan (module docstring); none when `config.false_alarms` is False."""
+    if not config.false_alarms:
+        z = np.zeros(0)
+        return FalseAlarms(z, z, z, z, z)
+    expected = config.false_alarm_probability * config.range_bins * config.doppler_bins
+    count = int(rng.poisson(expected))
+    u = rng.random((count, 5))
+    r = config.min_range_m + u[:, 0] * (config.max_range_m - config.min_range_m)
+    s_max = np.sin(np.deg2rad(config.azimuth_fov_deg))
+    az = np.arcsin((2.0 * u[:, 1] - 1.0) * s_max)
+    el = (2.0 * u[:, 2] - 1.0) * elevation_limit_rad(config, r)
+    v = (2.0 * u[:, 3] - 1.0) * config.v_max_mps
+    reference = rng.gamma(config.cfar_reference_cells, 1.0, count)
+    power = config.cfar_threshold_factor * reference - np.log1p(-u[:, 4])
+    snr = np.maximum(power / (reference / config.cfar_reference_cells) - 1.0, 1e-3)
+    keep = ~in_blind_sector(config, az)
+    return FalseAlarms(r[keep], az[keep], el[keep], v[keep], snr[keep])

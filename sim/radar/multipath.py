@@ -1,0 +1,302 @@
+"""Multipath ghosts and interference, every one labelled [KRAUS].
+
+Image method: a specular plane through p0 with unit normal n mirrors points and velocities,
+    M(x) = x - 2 ((x - p0) . n) n,        M_v(v) = v - 2 (v . n) n.
+Mechanisms (each ghost gets its RadarOrigin, instance id 0 and the source instance whose echo it is):
+
+- GHOST_WALL / GHOST_GROUND (double bounce via a plane, s -> plane -> t -> plane -> s): the echo arrives
+  from the image M(t) with path length 2 |M(t) - s|, so the ghost sits exactly at M(t) (below the road for
+  the ground plane; behind a guardrail or wall for vertical planes) and its range rate is that of the image,
+  v_r = (M_v(v_t) - v_s) . u_img (f_D = -(1/lambda) dL/dt). Valid when sensor and target lie on the same
+  side of the plane and the specular point (where s -> M(t) crosses the plane) lies within the reflector's
+  extent (between start and end, below its height). Power: the direct patch RCS times the plane's
+  reflection loss twice, through the radar equation at the image range. Chosen per scan, source instance and
+  plane with probability `ground_probability` / `wall_probability` (the specular condition holds or not).
+- GHOST_DOUBLE_BOUNCE (s -> t -> ego -> t -> s): path 4R, so apparent range 2R along the target's direction
+  and v_r = 2 v_r(t); only from patches facing the sensor (incidence below `double_bounce_max_incidence_deg`),
+  `double_bounce_loss_db` below the direct return (plus rain over the extra path).
+- GHOST_UNDERBODY: energy that runs between the road and a vehicle's underbody returns late: the vehicle's
+  low patches (below `underbody_max_height_m`) reappear `underbody_extra_range_m` farther along their rays
+  (one extra range per vehicle and scan) with the vehicle's Doppler, `underbody_loss_db` weaker.
+- INTERFERENCE: a direct detection of an actor whose cell also receives a multipath component of the same
+  object: the Doppler peak is pulled towards the multipath path's Doppler, v = v_r + w (v_alt - v_r),
+  w ~ U(interference_weight); v_alt is, chosen at random among the valid ones, the double-bounce Doppler
+  2 v_r or an image Doppler (M_v(v_t) - v_s) . u_img of a valid plane. Points of one rigid object then carry
+  contradictory Doppler values (DoGFlow paper, Fig. 2). The detection keeps its position and instance,
+  origin INTERFERENCE.
+
+Simplifications: planes are static; no occlusion test of multipath legs; image ghosts reuse the direct
+patch's RCS (the aspect seen via the mirror differs in reality); only actors (instance > 0) make ghosts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from dogflow.errors import InputError
+from dogflow.frame import RadarOrigin
+from sim.materials import RadarClass
+from sim.radar.config import MultipathConfig, RadarConfig
+from sim.radar.detection import antenna_gain, mean_snr
+from sim.radar.measurement import geometry_of
+from sim.radar.rain import path_loss_db
+from sim.radar.scatterers import Fan, Scatterers, SensorState, SurfaceReturns, empty_scatterers
+from sim.scene import ReflectorPlane
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Planes:
+    """P reflector planes as arrays: point (P, 3), unit normal (P, 3), is_ground (P,), bounded (P,),
+    start / end (P, 2) xy of vertical reflectors, height_m (P,), loss_db (P,) per bounce, probability (P,)."""
+
+    point: Array
+    normal: Array
+    is_ground: Array
+    bounded: Array
+    start: Array
+    end: Array
+    height_m: Array
+    loss_db: Array
+    probability: Array
+
+    def __len__(self) -> int:
+        return len(self.point)
+
+
+REFLECTOR_KINDS = ("ground", "guardrail", "wall")
+
+
+def planes_of(reflectors: Sequence[ReflectorPlane], config: RadarConfig) -> Planes:
+    """The scene's reflector planes as arrays with their per-bounce loss and probability (cached)."""
+    key = tuple(reflectors)
+    try:
+        hash(key)
+    except TypeError:  # a plane built with lists: not hashable, build it uncached
+        return _planes_cached.__wrapped__(key, config.multipath)
+    return _planes_cached(key, config.multipath)
+
+
+@lru_cache(maxsize=64)
+def _planes_cached(reflectors: tuple[ReflectorPlane, ...], mp: MultipathConfig) -> Planes:
+    for i, r in enumerate(reflectors):
+        if r.kind not in REFLECTOR_KINDS:
+            raise InputError(
+                f"scene.reflectors[{i}].kind = {r.kind!r}; allowed: {', '.join(REFLECTOR_KINDS)}"
+            )
+    n = len(reflectors)
+    point = np.array([r.point_m for r in reflectors], dtype=np.float64).reshape(n, 3)
+    normal = np.array([r.normal for r in reflectors], dtype=np.float64).reshape(n, 3)
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    is_ground = np.array([r.kind == "ground" for r in reflectors], dtype=bool)
+    bounded = np.array([r.start_m is not None and r.end_m is not None for r in reflectors], dtype=bool)
+    start = np.array([r.start_m if r.start_m is not None else (0.0, 0.0) for r in reflectors], float)
+    end = np.array([r.end_m if r.end_m is not None else (0.0, 0.0) for r in reflectors], float)
+    loss = {"ground": mp.ground_loss_db, "guardrail": mp.guardrail_loss_db}
+    loss_db = np.array([loss.get(r.kind, mp.wall_loss_db) for r in reflectors], dtype=np.float64)
+    prob = np.where(is_ground, mp.ground_probability, mp.wall_probability).astype(np.float64)
+    height = np.array([r.height_m for r in reflectors], dtype=np.float64)
+    planes = Planes(
+        point, normal, is_ground, bounded, start.reshape(n, 2), end.reshape(n, 2), height, loss_db, prob
+    )
+    for array in (point, normal, is_ground, bounded, planes.start, planes.end, height, loss_db, prob):
+        array.setflags(write=False)
+    return planes
+
+
+def mirror_points(points_m: Array, plane_point_m: Array, normal: Array) -> Array:
+    """(N, 3) image M(x) = x - 2 ((x - p0) . n) n of points (N, 3) in a plane (p0 (3,), unit n (3,))."""
+    return points_m - 2.0 * ((points_m - plane_point_m) @ normal)[:, None] * normal
+
+
+def mirror_vectors(vectors: Array, normal: Array) -> Array:
+    """(N, 3) mirrored velocity M_v(v) = v - 2 (v . n) n of vectors (N, 3) in a plane of unit normal n."""
+    return vectors - 2.0 * (vectors @ normal)[:, None] * normal
+
+
+def specular_valid_rows(planes: Planes, plane: Array, sensor_m: Array, target_m: Array) -> Array:
+    """(G,) bool: the double-bounce path via plane `plane[g]` between the sensor (3,) and target g exists:
+    both on the same side, and the specular point within the reflector's extent.
+
+    plane (G,) int plane indices, target_m (G, 3) world."""
+    n = planes.normal[plane]
+    p0 = planes.point[plane]
+    d_s = np.einsum("ij,ij->i", sensor_m - p0, n)
+    d_t = np.einsum("ij,ij->i", target_m - p0, n)
+    ok = (d_s * d_t > 0) & (np.abs(d_t) > 1e-9)
+    # specular point q = s + lam (M(t) - s), lam = d_s / (d_s + d_t), M(t) = t - 2 d_t n
+    lam = d_s / np.where(ok, d_s + d_t, 1.0)
+    q = sensor_m + lam[:, None] * (target_m - 2.0 * d_t[:, None] * n - sensor_m)
+    start, ab = planes.start[plane], planes.end[plane] - planes.start[plane]
+    along = np.einsum("ij,ij->i", q[:, :2] - start, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+    ok &= ~planes.bounded[plane] | ((along >= 0.0) & (along <= 1.0))
+    ok &= q[:, 2] <= planes.height_m[plane]
+    return ok & (planes.is_ground[plane] | (q[:, 2] >= 0.0))
+
+
+def specular_valid(planes: Planes, sensor_m: Array, target_m: Array) -> Array:
+    """(N, P) bool: `specular_valid_rows` for every target (N, 3) and every plane."""
+    n, p = len(target_m), len(planes)
+    plane = np.tile(np.arange(p), n)
+    return specular_valid_rows(planes, plane, sensor_m, np.repeat(target_m, p, axis=0)).reshape(n, p)
+
+
+def ghosts(
+    config: RadarConfig,
+    fan: Fan,
+    state: SensorState,
+    returns: SurfaceReturns,
+    planes: Planes,
+    rng: np.random.Generator,
+    rain_rate_mmph: float,
+) -> Scatterers:
+    """All ghost scatterers of one scan from the direct returns of actors (module docstring).
+
+    Parents index `returns`. Patches that cannot make a ghost above `prune_snr_db` are skipped early (the
+    image is never closer than the target, and R^-4 times the high-pass response falls with range).
+    """
+    mp = config.multipath
+    actor = np.flatnonzero(returns.instance_id > 0)
+    if len(actor) == 0:
+        return empty_scatterers()
+    inst = returns.instance_id[actor]
+    unique = np.unique(inst)
+    slot = np.searchsorted(unique, inst)
+    n_planes = len(planes)
+    draws = rng.random((len(unique), n_planes + 3))  # planes..., double bounce, underbody, extra range
+    prune = 10.0 ** (config.prune_snr_db / 10.0)
+    parts: list[Scatterers] = []
+    if n_planes:
+        # the image may sit closer to boresight: bound the SNR without the direct return's pattern loss
+        ray = returns.ray[actor]
+        unshaded = returns.snr[actor] / antenna_gain(config, fan.azimuth_rad[ray], fan.elevation_rad[ray])
+        mask = draws[slot, :n_planes] < planes.probability[None, :]
+        mask &= unshaded[:, None] * 10.0 ** (-0.2 * planes.loss_db[None, :]) >= prune
+        cand, plane = np.nonzero(mask)
+        if len(cand):
+            keep = specular_valid_rows(planes, plane, state.position_m, returns.position_m[actor[cand]])
+            if keep.any():
+                parts.append(
+                    _image_ghosts(
+                        config, state, returns, actor[cand[keep]], planes, plane[keep], rain_rate_mmph
+                    )
+                )
+    cos_max = np.cos(np.deg2rad(mp.double_bounce_max_incidence_deg))
+    db_gain = 10.0 ** (-mp.double_bounce_loss_db / 10.0)
+    db = (draws[slot, -3] < mp.double_bounce_probability) & (returns.cos_incidence[actor] >= cos_max)
+    db &= returns.snr[actor] * db_gain >= prune
+    if db.any():
+        parts.append(_along_ray(config, state, returns, actor[db], None, rain_rate_mmph))
+    ub = (draws[slot, -2] < mp.underbody_probability) & (returns.radar_class[actor] == RadarClass.VEHICLE)
+    ub &= returns.position_m[actor, 2] <= mp.underbody_max_height_m
+    ub &= returns.snr[actor] * 10.0 ** (-mp.underbody_loss_db / 10.0) >= prune
+    if ub.any():
+        lo, hi = mp.underbody_extra_range_m
+        extra = lo + (hi - lo) * draws[slot[ub], -1]
+        parts.append(_along_ray(config, state, returns, actor[ub], extra, rain_rate_mmph))
+    return Scatterers.concat(parts) if parts else empty_scatterers()
+
+
+def _image_ghosts(
+    config: RadarConfig,
+    state: SensorState,
+    ret: SurfaceReturns,
+    rows: Array,
+    planes: Planes,
+    plane: Array,
+    rain: float,
+) -> Scatterers:
+    """Image ghosts of patches `rows` (G,) in planes `plane` (G,)."""
+    n = planes.normal[plane]
+    t = ret.position_m[rows]
+    d_t = np.einsum("ij,ij->i", t - planes.point[plane], n)
+    image = t - 2.0 * d_t[:, None] * n
+    v = ret.velocity_mps[rows]
+    image_v = v - 2.0 * np.einsum("ij,ij->i", v, n)[:, None] * n
+    g = geometry_of(state.to_sensor(image))
+    u_world = g.direction @ state.world_R_sensor.T
+    v_r = np.einsum("ij,ij->i", image_v - state.velocity_mps, u_world)
+    rcs = ret.rcs_m2[rows] * 10.0 ** (-0.2 * planes.loss_db[plane])
+    snr = mean_snr(config, rcs, g.range_m, g.azimuth_rad, g.elevation_rad, 2.0 * g.range_m, rain)
+    origin = np.where(planes.is_ground[plane], RadarOrigin.GHOST_GROUND, RadarOrigin.GHOST_WALL)
+    return Scatterers(image, v_r, snr, origin.astype(np.uint8), rows)
+
+
+def _along_ray(
+    config: RadarConfig,
+    state: SensorState,
+    ret: SurfaceReturns,
+    rows: Array,
+    extra_m: Array | None,
+    rain: float,
+) -> Scatterers:
+    """Double bounce (extra_m None: range 2R, Doppler 2 v_r) or underbody (range R + extra, Doppler v_r)."""
+    mp = config.multipath
+    r = ret.range_m[rows]
+    u = (ret.position_m[rows] - state.position_m) / r[:, None]
+    if extra_m is None:
+        apparent = 2.0 * r
+        v_r = 2.0 * ret.radial_velocity_mps[rows]
+        loss_db = mp.double_bounce_loss_db + path_loss_db(2.0 * r, rain)
+        origin = RadarOrigin.GHOST_DOUBLE_BOUNCE
+    else:
+        apparent = r + extra_m
+        v_r = ret.radial_velocity_mps[rows]
+        loss_db = mp.underbody_loss_db + path_loss_db(2.0 * extra_m, rain)
+        origin = RadarOrigin.GHOST_UNDERBODY
+    snr = ret.snr[rows] * 10.0 ** (-np.asarray(loss_db) / 10.0)
+    position = state.position_m + apparent[:, None] * u
+    return Scatterers(position, v_r, snr, np.full(len(rows), origin, dtype=np.uint8), rows)
+
+
+def interference(
+    config: RadarConfig,
+    state: SensorState,
+    planes: Planes,
+    eligible: Array,
+    true_position_m: Array,
+    true_velocity_mps: Array,
+    true_radial_velocity_mps: Array,
+    rng: np.random.Generator,
+) -> tuple[Array, Array]:
+    """Doppler shifts (D,) and the mask (D,) of detections corrupted by interference (module docstring).
+
+    eligible (D,) bool: direct detections of actors. true_* (D, 3) / (D,): their dominant scatterer.
+    """
+    mp = config.multipath
+    d = len(eligible)
+    draws = rng.random((d, 3))
+    hit = eligible & (draws[:, 0] < mp.interference_probability)
+    shift = np.zeros(d)
+    if not hit.any():
+        return shift, hit
+    rows = np.flatnonzero(hit)
+    t, v, vr = true_position_m[rows], true_velocity_mps[rows], true_radial_velocity_mps[rows]
+    n_rows = len(rows)
+    cand = np.empty((n_rows, len(planes) + 1))
+    ok = np.ones((n_rows, len(planes) + 1), dtype=bool)
+    cand[:, 0] = 2.0 * vr  # double bounce, always possible
+    if len(planes):
+        nrm = planes.normal  # (P, 3)
+        d_t = t @ nrm.T - np.einsum("pi,pi->p", planes.point, nrm)  # (n, P)
+        image = t[:, None, :] - 2.0 * d_t[:, :, None] * nrm[None]  # (n, P, 3)
+        image_v = v[:, None, :] - 2.0 * (v @ nrm.T)[:, :, None] * nrm[None]
+        rel = image - state.position_m
+        u_img = rel / np.linalg.norm(rel, axis=2, keepdims=True)
+        cand[:, 1:] = np.einsum("npi,npi->np", image_v - state.velocity_mps, u_img)
+        ok[:, 1:] = specular_valid(planes, state.position_m, t)
+    # choose uniformly among the valid candidates: the j-th valid one with j = floor(u * n_valid)
+    n_valid = ok.sum(axis=1)
+    pick = np.minimum((draws[rows, 1] * n_valid).astype(np.int64), n_valid - 1)
+    rank = np.cumsum(ok, axis=1) - 1
+    col = np.argmax(ok & (rank == pick[:, None]), axis=1)
+    alt = cand[np.arange(n_rows), col]
+    lo, hi = mp.interference_weight
+    w = lo + (hi - lo) * draws[rows, 2]
+    shift[rows] = w * (alt - vr)
+    return shift, hit

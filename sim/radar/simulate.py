@@ -1,0 +1,363 @@
+"""The radar simulation's entry points: one radar's scan in its own frame, and the whole rig fused per frame.
+
+    scan = scan_radar(scene, caster, mounted_radar, scan_time_s, config, rng_for_stream)
+    radar, truth = simulate_radars(scene, caster, rig, frame_time_s, config, rng_for, rain_rate_mmph)
+
+Pipeline of one scan (each step a pure function of arrays, see its module):
+ 1. ray fan over the FoV at the scan time -> hits (scatterers.fan_rays, one ray-cast for all radars);
+ 2. surface patches: RCS by class and incidence, radar equation, exact velocity, v_r (scatterers, detection);
+ 3. direct scatterers with range spread; ghosts by the image method, double bounce, underbody (multipath);
+ 4. coverage: range limits, azimuth FoV, range-dependent elevation FoV, blind sectors (measurement);
+ 5. Doppler aliasing, resolution-cell merge (measurement.alias, cells.merge);
+ 6. Swerling fluctuation + CA-CFAR per cell, peak search (cells.local_maxima), false alarms (detection);
+ 7. interference on direct detections of actors (multipath.interference);
+ 8. SNR-dependent measurement noise, Doppler aliasing of the noisy value (measurement.measure);
+ 9. the `max_detections` strongest are kept; positions, vrel = v_r u in the radar frame, reported RCS.
+
+Timing: radar i scans at t = phase_s + n / rate_hz; a frame uses each radar's scan closest to the frame time.
+The scan is instantaneous at that time. Fused detections are moved into the ego frame at the frame time with
+the exact ego motion (static points land where they are at the frame time; moving objects keep the offset
+of their motion over `time_offset_s`, as in TruckScenes), while vrel stays in each radar's own frame.
+
+Random streams: `rng_for(radar_index, stream)` gives one generator per radar and model (STREAM_*): ghosts,
+detection, false alarms, interference and measurement noise draw independently (switching false alarms off
+leaves the other draws unchanged); same inputs and generators give bit-identical output.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from dogflow.errors import InputError
+from dogflow.frame import RadarOrigin, RadarScan, RadarTruth
+from sim.radar.cells import local_maxima, merge
+from sim.radar.config import RadarConfig
+from sim.radar.detection import detect_cells, false_alarms, reported_rcs_dbsm
+from sim.radar.measurement import alias, directions_of, geometry_of, in_coverage, measure
+from sim.radar.multipath import Planes, ghosts, interference, planes_of
+from sim.radar.rain import specific_attenuation_db_per_km
+from sim.radar.scatterers import (
+    Fan,
+    Kinematics,
+    Scatterers,
+    SensorState,
+    direct_scatterers,
+    fan_of,
+    fan_rays,
+    kinematics_at,
+    scene_tables,
+    sensor_state,
+    surface_returns,
+)
+from sim.raycast.base import RayCaster, RayHits
+from sim.rig import MountedRadar, Rig
+from sim.scene import Scene
+
+Array = np.ndarray
+
+STREAM_GHOSTS = 0
+STREAM_DETECTION = 1
+STREAM_FALSE_ALARMS = 2
+STREAM_INTERFERENCE = 3
+STREAM_MEASUREMENT = 4
+
+StreamRng = Callable[[int], np.random.Generator]
+"""stream -> generator of one radar (and frame)."""
+RigRng = Callable[[int, int], np.random.Generator]
+"""(radar_index, stream) -> generator; the Simulator passes lambda i, s: self.rng(k, 100 + i, s)."""
+
+
+@dataclass(frozen=True, eq=False)
+class RadarDetections:
+    """One radar's detections of one scan, D of them, in the radar's own frame at its scan time.
+
+    points_m: (D, 3) measured positions. vrel_mps: (D, 3) v_r u (TruckScenes vrel_x/y/z). rcs_dbsm: (D,)
+    float32 reported RCS. snr_db: (D,) measured SNR. range_m, azimuth_rad, elevation_rad, radial_velocity_mps:
+    (D,) measured (Doppler aliased). Ground truth: instance_id (D,) int32 (0 for static world, noise and
+    ghosts), category (D,) uint8, velocity_mps (D, 3) exact world velocity of the real scatterer whose echo
+    it is (zero for noise), origin (D,) uint8 RadarOrigin, source_instance (D,) int32, true_position_m (D, 3)
+    world position of that scatterer (NaN for noise). world_T_sensor: (4, 4) at the scan time.
+    ego_T_sensor: (4, 4) the radar's extrinsics on the rig (`ego_T_radar`).
+    """
+
+    name: str
+    scan_time_s: float
+    world_T_sensor: Array
+    ego_T_sensor: Array
+    points_m: Array
+    vrel_mps: Array
+    rcs_dbsm: Array
+    snr_db: Array
+    range_m: Array
+    azimuth_rad: Array
+    elevation_rad: Array
+    radial_velocity_mps: Array
+    instance_id: Array
+    category: Array
+    velocity_mps: Array
+    origin: Array
+    source_instance: Array
+    true_position_m: Array
+
+    def __len__(self) -> int:
+        return len(self.range_m)
+
+
+def scan_time_for(radar: MountedRadar, frame_time_s: float) -> float:
+    """The scan time phase_s + n / rate_hz (integer n) of `radar` closest to `frame_time_s`."""
+    n = np.round((frame_time_s - radar.phase_s) * radar.rate_hz)
+    return float(radar.phase_s + n / radar.rate_hz)
+
+
+def _slice_hits(hits: RayHits, a: int, b: int) -> RayHits:
+    return RayHits(
+        hits.distance_m[a:b],
+        hits.object_index[a:b],
+        hits.triangle_index[a:b],
+        hits.normal[a:b],
+        hits.cos_incidence[a:b],
+    )
+
+
+def _process(
+    scene: Scene,
+    config: RadarConfig,
+    radar: MountedRadar,
+    state: SensorState,
+    fan: Fan,
+    hits: RayHits,
+    kin: Kinematics,
+    planes: Planes,
+    rng: StreamRng,
+    rain_rate_mmph: float,
+) -> RadarDetections:
+    """Steps 2-9 of the module docstring for one radar, from its hits."""
+    returns = surface_returns(scene, config, fan, state, hits, kin, rain_rate_mmph)
+    parts = [direct_scatterers(config, fan, state, returns, kin)]
+    if len(planes) or config.multipath.double_bounce_probability or config.multipath.underbody_probability:
+        parts.append(ghosts(config, fan, state, returns, planes, rng(STREAM_GHOSTS), rain_rate_mmph))
+    sc = Scatterers.concat(parts)
+    g = geometry_of(state.to_sensor(sc.position_m))
+    keep = np.flatnonzero(in_coverage(config, g) & (sc.snr >= 10.0 ** (config.prune_snr_db / 10.0)))
+    v_meas = alias(sc.radial_velocity_mps[keep], config.v_max_mps)
+    cells = merge(config, g.range_m[keep], g.direction[keep], v_meas, sc.snr[keep])
+    outcome = detect_cells(config, cells.snr, rng(STREAM_DETECTION))
+    hit = np.flatnonzero(outcome.detected)
+    if config.peak_search:
+        hit = hit[local_maxima(cells.key[hit], outcome.measured_snr[hit])]
+    dom = keep[cells.dominant[hit]]  # strongest scatterer of each detection
+    origin = sc.origin[dom].copy()
+    parent = sc.parent[dom]
+    obj = returns.object_index[parent]
+    source = returns.instance_id[parent]
+    v_true = returns.velocity_mps[parent]
+    p_true = returns.position_m[parent]
+    v_cell = cells.radial_velocity_mps[hit].copy()
+    eligible = (origin == RadarOrigin.DIRECT) & (source > 0)
+    shift, corrupted = interference(
+        config,
+        state,
+        planes,
+        eligible,
+        p_true,
+        v_true,
+        returns.radial_velocity_mps[parent],
+        rng(STREAM_INTERFERENCE),
+    )
+    v_cell += shift
+    origin[corrupted] = RadarOrigin.INTERFERENCE
+    real = origin < RadarOrigin.GHOST_GROUND
+    instance = np.where(real, source, 0).astype(np.int32)
+    category = np.where(real, scene_tables(scene)[1][obj], 0).astype(np.uint8)
+
+    fa = false_alarms(config, rng(STREAM_FALSE_ALARMS))
+    nf = len(fa)
+    r_all = np.r_[cells.range_m[hit], fa.range_m]
+    az_all = np.r_[cells.azimuth_rad[hit], fa.azimuth_rad]
+    el_all = np.r_[cells.elevation_rad[hit], fa.elevation_rad]
+    v_all = np.r_[v_cell, fa.radial_velocity_mps]
+    snr_all = np.r_[outcome.measured_snr[hit], fa.measured_snr]
+    meas = measure(config, r_all, az_all, el_all, v_all, snr_all, rng(STREAM_MEASUREMENT))
+
+    cap = config.max_detections
+    chosen = np.arange(len(snr_all))
+    if len(chosen) > cap:
+        chosen = np.sort(np.argsort(-snr_all, kind="stable")[:cap])
+    u = directions_of(meas.azimuth_rad[chosen], meas.elevation_rad[chosen])
+    r, v = meas.range_m[chosen], meas.radial_velocity_mps[chosen]
+    az, el = meas.azimuth_rad[chosen], meas.elevation_rad[chosen]
+    snr = snr_all[chosen]
+    zi = np.zeros(nf, np.int32)
+    return RadarDetections(
+        name=radar.name,
+        scan_time_s=state.scan_time_s,
+        world_T_sensor=state.world_T_sensor,
+        ego_T_sensor=radar.ego_T_sensor,
+        points_m=r[:, None] * u,
+        vrel_mps=v[:, None] * u,
+        rcs_dbsm=reported_rcs_dbsm(config, snr, r, az, el).astype(np.float32),
+        snr_db=10.0 * np.log10(snr),
+        range_m=r,
+        azimuth_rad=az,
+        elevation_rad=el,
+        radial_velocity_mps=v,
+        instance_id=np.r_[instance, zi][chosen],
+        category=np.r_[category, np.zeros(nf, np.uint8)][chosen],
+        velocity_mps=np.r_[v_true, np.zeros((nf, 3))][chosen],
+        origin=np.r_[origin, np.full(nf, RadarOrigin.NOISE, np.uint8)][chosen],
+        source_instance=np.r_[source, zi][chosen].astype(np.int32),
+        true_position_m=np.r_[p_true, np.full((nf, 3), np.nan)][chosen],
+    )
+
+
+def scan_radar(
+    scene: Scene,
+    caster: RayCaster,
+    radar: MountedRadar,
+    scan_time_s: float,
+    config: RadarConfig,
+    rng: StreamRng,
+    rain_rate_mmph: float = 0.0,
+) -> RadarDetections:
+    """One scan of one radar at `scan_time_s`, detections in the radar's own frame (RadarDetections)."""
+    specific_attenuation_db_per_km(rain_rate_mmph)  # validates the rain rate
+    state = sensor_state(scene.ego, radar, scan_time_s)
+    fan = fan_of(config)
+    origins, directions, max_range = fan_rays(fan, state)
+    hits = caster.cast(origins, directions, scan_time_s, max_range)
+    planes = planes_of(scene.reflectors, config)
+    kin = kinematics_at(scene, np.array([scan_time_s]))[0]
+    return _process(scene, config, radar, state, fan, hits, kin, planes, rng, rain_rate_mmph)
+
+
+def _configs(config: RadarConfig | Sequence[RadarConfig], n: int) -> list[RadarConfig]:
+    if isinstance(config, RadarConfig):
+        return [config] * n
+    configs = list(config)
+    if len(configs) != n or not all(isinstance(c, RadarConfig) for c in configs):
+        raise InputError(f"radar config: give one RadarConfig or one per radar ({n}), got {len(configs)}")
+    return configs
+
+
+@dataclass(frozen=True, eq=False)
+class RigRays:
+    """All radars' rays of one frame, concatenated: origins_m, directions (N, 3) world, times_s (N,) scan time
+    of each ray's radar, max_range_m (N,); bounds (R + 1,) slices per radar; states and fans per radar."""
+
+    origins_m: Array
+    directions: Array
+    times_s: Array
+    max_range_m: Array
+    bounds: Array
+    states: list[SensorState]
+    fans: list[Fan]
+
+
+def rig_rays(scene: Scene, rig: Rig, frame_time_s: float, configs: Sequence[RadarConfig]) -> RigRays:
+    """The ray fans of every radar of the rig at its scan time closest to the frame time."""
+    states = [sensor_state(scene.ego, r, scan_time_for(r, frame_time_s)) for r in rig.radars]
+    fans = [fan_of(c) for c in configs]
+    rays = [fan_rays(f, s) for f, s in zip(fans, states, strict=True)]
+    bounds = np.cumsum([0] + [len(f) for f in fans])
+    if not rays:
+        z3 = np.zeros((0, 3))
+        return RigRays(z3, z3, np.zeros(0), np.zeros(0), bounds, states, fans)
+    return RigRays(
+        np.concatenate([r[0] for r in rays]),
+        np.concatenate([r[1] for r in rays]),
+        np.concatenate([np.full(len(f), s.scan_time_s) for f, s in zip(fans, states, strict=True)]),
+        np.concatenate([r[2] for r in rays]),
+        bounds,
+        states,
+        fans,
+    )
+
+
+def rig_scans(
+    scene: Scene,
+    caster: RayCaster,
+    rig: Rig,
+    frame_time_s: float,
+    config: RadarConfig | Sequence[RadarConfig],
+    rng_for: RigRng,
+    rain_rate_mmph: float = 0.0,
+) -> list[RadarDetections]:
+    """Each radar's scan closest to the frame time, in its own frame; one ray-cast for all radars."""
+    specific_attenuation_db_per_km(rain_rate_mmph)  # validates the rain rate
+    configs = _configs(config, len(rig.radars))
+    if not rig.radars:
+        return []
+    rays = rig_rays(scene, rig, frame_time_s, configs)
+    hits = caster.cast(rays.origins_m, rays.directions, rays.times_s, rays.max_range_m)
+    kins = kinematics_at(scene, np.array([st.scan_time_s for st in rays.states]))
+    out = []
+    for i, (radar, cfg) in enumerate(zip(rig.radars, configs, strict=True)):
+        part = _slice_hits(hits, int(rays.bounds[i]), int(rays.bounds[i + 1]))
+        rng = functools.partial(rng_for, i)
+        planes = planes_of(scene.reflectors, cfg)
+        state, fan = rays.states[i], rays.fans[i]
+        out.append(_process(scene, cfg, radar, state, fan, part, kins[i], planes, rng, rain_rate_mmph))
+    return out
+
+
+def fuse(
+    scans: Sequence[RadarDetections], rig: Rig, world_T_ego_frame: Array, frame_time_s: float
+) -> tuple[RadarScan, RadarTruth]:
+    """Fuse per-radar scans into the ego frame at the frame time (positions), vrel kept per radar."""
+    if not scans:
+        return RadarScan.empty(rig.ego_T_radar), RadarTruth.empty()
+    ego_T_world = np.linalg.inv(world_T_ego_frame)
+    points, vrel, rcs, rid, dt = [], [], [], [], []
+    inst, cat, vel, origin, source = [], [], [], [], []
+    for i, s in enumerate(scans):
+        ego_T_sensor = ego_T_world @ s.world_T_sensor
+        points.append(s.points_m @ ego_T_sensor[:3, :3].T + ego_T_sensor[:3, 3])
+        vrel.append(s.vrel_mps)
+        rcs.append(s.rcs_dbsm)
+        rid.append(np.full(len(s), i, np.uint8))
+        dt.append(np.full(len(s), s.scan_time_s - frame_time_s, np.float32))
+        inst.append(s.instance_id)
+        cat.append(s.category)
+        vel.append(s.velocity_mps @ world_T_ego_frame[:3, :3])
+        origin.append(s.origin)
+        source.append(s.source_instance)
+    scan = RadarScan(
+        np.concatenate(points),
+        np.concatenate(vrel),
+        np.concatenate(rcs).astype(np.float32),
+        np.concatenate(rid),
+        rig.ego_T_radar,
+        np.concatenate(dt),
+    )
+    truth = RadarTruth(
+        np.concatenate(inst).astype(np.int32),
+        np.concatenate(cat).astype(np.uint8),
+        np.concatenate(vel),
+        np.concatenate(origin).astype(np.uint8),
+        np.concatenate(source).astype(np.int32),
+    )
+    return scan, truth
+
+
+def simulate_radars(
+    scene: Scene,
+    caster: RayCaster,
+    rig: Rig,
+    frame_time_s: float,
+    config: RadarConfig | Sequence[RadarConfig],
+    rng_for: RigRng,
+    rain_rate_mmph: float = 0.0,
+) -> tuple[RadarScan, RadarTruth]:
+    """All radars of the rig for the frame at `frame_time_s`, fused in the ego frame (module docstring).
+
+    config: one RadarConfig for all radars or one per radar. rng_for(radar_index, stream) -> Generator.
+    rain_rate_mmph: rain rate for the two-way ITU-R P.838-3 attenuation (0: clear).
+    Returns the RadarScan (`radar`, `radar_id`, `radar_to_refego_tf`, `radar_dt` on disk) and its truth.
+    """
+    scans = rig_scans(scene, caster, rig, frame_time_s, config, rng_for, rain_rate_mmph)
+    pose = scene.ego.pose(np.array([frame_time_s]))[0]
+    return fuse(scans, rig, pose, frame_time_s)

@@ -1,0 +1,112 @@
+"""Weather conditions in physical units, and named presets of real intensity classes.
+
+Fog is given by the visibility V (m). Convention (`visibility_convention`):
+  "mor" (default): V is the meteorological optical range, the distance at which a collimated beam keeps
+      5 % of its power (WMO), alpha = ln(20) / V = 2.996 / V. Weather reports (METAR, road weather
+      stations) give MOR, and the fog backscatter law beta = 0.046 / MOR of Hahner et al. is written for it.
+  "koschmieder": V is the 2 % contrast visual range, alpha = ln(50) / V = 3.912 / V (a factor 1.31 denser
+      fog for the same number).
+Rain: rain rate (mm/h). Snow: snowfall rate in mm/h of water equivalent. Any combination is allowed;
+clear (no fog, no precipitation) is the default.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from dogflow.errors import InputError
+from sim.weather.model import DEFAULT_MODEL, WeatherModel
+
+VISIBILITY_CONVENTIONS = ("mor", "koschmieder")
+CLUTTER_RETURNS = ("strongest", "last")
+FOG_VISIBILITY_RANGE_M = (10.0, math.inf)
+RAIN_RATE_RANGE_MMPH = (0.0, 300.0)
+SNOWFALL_RATE_RANGE_MMPH = (0.0, 10.0)
+
+
+def _check_range(name: str, value: float, lo: float, hi: float, unit: str) -> None:
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and not math.isnan(value)
+    if not ok or not lo <= value <= hi:
+        raise InputError(f"weather: {name} = {value!r} is out of range; allowed: [{lo:g}, {hi:g}] {unit}")
+
+
+@dataclass(frozen=True)
+class Weather:
+    """Conditions of one scenario.
+
+    fog_visibility_m: visibility V (m, see `visibility_convention`), inf = no fog; allowed [10, inf].
+    rain_rate_mmph: rain rate R (mm/h); allowed [0, 300]. snowfall_rate_mmph: water-equivalent snowfall
+    rate (mm/h); allowed [0, 10] (the Gunn-Marshall fit was made for <= ~2.5 mm/h).
+    clutter_return: which return a lidar beam reports when particles / fog compete with the hard target:
+    "strongest" (default) or "last" (the farthest return above the detection threshold).
+    visibility_convention: "mor" (alpha = ln20 / V, default) or "koschmieder" (alpha = 3.912 / V).
+    model: the physical constants (sim.weather.model.WeatherModel).
+    """
+
+    fog_visibility_m: float = math.inf
+    rain_rate_mmph: float = 0.0
+    snowfall_rate_mmph: float = 0.0
+    clutter_return: str = "strongest"
+    visibility_convention: str = "mor"
+    model: WeatherModel = DEFAULT_MODEL
+
+    def __post_init__(self) -> None:
+        _check_range("fog_visibility_m", self.fog_visibility_m, *FOG_VISIBILITY_RANGE_M, "m")
+        _check_range("rain_rate_mmph", self.rain_rate_mmph, *RAIN_RATE_RANGE_MMPH, "mm/h")
+        _check_range("snowfall_rate_mmph", self.snowfall_rate_mmph, *SNOWFALL_RATE_RANGE_MMPH, "mm/h")
+        if self.clutter_return not in CLUTTER_RETURNS:
+            raise InputError(
+                f"weather: clutter_return = {self.clutter_return!r}; allowed: {', '.join(CLUTTER_RETURNS)}"
+            )
+        if self.visibility_convention not in VISIBILITY_CONVENTIONS:
+            raise InputError(
+                f"weather: visibility_convention = {self.visibility_convention!r}; "
+                f"allowed: {', '.join(VISIBILITY_CONVENTIONS)}"
+            )
+        if not isinstance(self.model, WeatherModel):
+            raise InputError("weather: model must be a sim.weather.WeatherModel")
+        if self.rain_rate_mmph > self.model.rain_envelope_rate_mmph:
+            raise InputError(
+                f"weather: rain_rate_mmph = {self.rain_rate_mmph!r} exceeds the model's "
+                f"rain_envelope_rate_mmph = {self.model.rain_envelope_rate_mmph!r}"
+            )
+
+    @property
+    def has_fog(self) -> bool:
+        return math.isfinite(self.fog_visibility_m)
+
+    @property
+    def is_clear(self) -> bool:
+        """No fog and no precipitation: the lidar runs its clear-weather path unchanged."""
+        return not self.has_fog and self.rain_rate_mmph == 0.0 and self.snowfall_rate_mmph == 0.0
+
+
+CLEAR = Weather()
+
+WEATHER_PRESETS: dict[str, Weather] = {
+    "clear": CLEAR,
+    # Rain classes by rate (AMS Glossary: light <= 2.5 mm/h, moderate 2.6-7.6, heavy > 7.6;
+    # UK Met Office: heavy 10-50 mm/h, violent > 50 mm/h).
+    "light_rain": Weather(rain_rate_mmph=1.0),
+    "moderate_rain": Weather(rain_rate_mmph=5.0),
+    "heavy_rain": Weather(rain_rate_mmph=25.0),
+    "violent_rain": Weather(rain_rate_mmph=100.0),
+    # Snowfall classes by liquid-equivalent rate (SAE / FAA de-icing holdover-time guidance:
+    # light 0.4-1.0 mm/h, moderate 1.0-2.5 mm/h, heavy > 2.5 mm/h).
+    "light_snow": Weather(snowfall_rate_mmph=0.5),
+    "moderate_snow": Weather(snowfall_rate_mmph=1.5),
+    "heavy_snow": Weather(snowfall_rate_mmph=2.5),
+    # Fog by visibility (WMO: fog below 1 km; UK Met Office "dense fog" below 50 m).
+    "fog": Weather(fog_visibility_m=500.0),
+    "dense_fog": Weather(fog_visibility_m=50.0),
+}
+"""Named conditions with their physical values; classes and sources in the comments and docs/weather.md."""
+
+
+def weather_preset(name: str) -> Weather:
+    """The preset called `name`; InputError listing the names otherwise."""
+    try:
+        return WEATHER_PRESETS[name]
+    except KeyError:
+        raise InputError(f"weather preset {name!r} unknown; allowed: {', '.join(WEATHER_PRESETS)}") from None

@@ -1,0 +1,47 @@
+"""Rain attenuation of 77 GHz radar echoes (Recommendation ITU-R P.838-3).
+
+Specific attenuation gamma = k R^alpha (dB/km) for a rain rate R (mm/h); at 77 GHz, interpolated in the
+Recommendation's coefficient table: horizontal polarisation k_H = 1.132, alpha_H = 0.718 (vertical
+k_V = 1.128, alpha_V = 0.707), giving 5.9 dB/km at 10 mm/h and 18.8 dB/km at 50 mm/h. An echo crosses the
+rain twice: the loss over a one-way range R is 2 gamma R (3.5 dB over 300 m at 10 mm/h).
+Fog and snow: negligible at 77 GHz over radar ranges (drops of fog are ~1e-3 of the wavelength and dry snow
+has a tiny dielectric loss); the radar has no near-range drop clutter, unlike the lidar.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dogflow.errors import InputError
+from sim.weather.conditions import RAIN_RATE_RANGE_MMPH
+from sim.weather.model import DEFAULT_MODEL, WeatherModel
+
+Array = np.ndarray
+
+P838_77GHZ_HORIZONTAL = (1.132, 0.718)  # (k, alpha)
+P838_77GHZ_VERTICAL = (1.128, 0.707)
+
+
+def radar_specific_attenuation_db_per_km(rain_rate_mmph: float, model: WeatherModel = DEFAULT_MODEL) -> float:
+    """gamma = k R^alpha (dB/km) at 77 GHz for a rain rate (mm/h) in [0, 300]; 0 without rain."""
+    lo, hi = RAIN_RATE_RANGE_MMPH
+    if not np.isfinite(rain_rate_mmph) or not lo <= rain_rate_mmph <= hi:
+        raise InputError(
+            f"rain_rate_mmph = {rain_rate_mmph!r} is out of range; allowed: [{lo:g}, {hi:g}] mm/h"
+        )
+    return model.radar_k * rain_rate_mmph**model.radar_alpha if rain_rate_mmph > 0 else 0.0
+
+
+def radar_two_way_attenuation_db(
+    rain_rate_mmph: float, range_m: float | Array, model: WeatherModel = DEFAULT_MODEL
+) -> Array:
+    """(N,) two-way rain loss (dB, >= 0) of echoes from one-way ranges (N,) (m): 2 gamma R / 1000."""
+    gamma = radar_specific_attenuation_db_per_km(rain_rate_mmph, model)
+    return 2.0 * gamma * np.asarray(range_m, dtype=np.float64) / 1e3
+
+
+def radar_two_way_transmission(
+    rain_rate_mmph: float, range_m: float | Array, model: WeatherModel = DEFAULT_MODEL
+) -> Array:
+    """(N,) power factor 10^(-loss / 10) of `radar_two_way_attenuation_db`."""
+    return 10.0 ** (-radar_two_way_attenuation_db(rain_rate_mmph, range_m, model) / 10.0)
