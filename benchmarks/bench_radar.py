@@ -1,6 +1,6 @@
-"""Benchmark: all six radars of the TruckScenes-like rig on a guardrail highway with ~20 vehicles.
+"""Benchmark: all six radars of the TruckScenes-like rig on a guardrail highway (a library scenario).
 
-    .venv/bin/python benchmarks/bench_radar.py [--frames 20] [--vehicles 20]
+    .venv/bin/python benchmarks/bench_radar.py [--frames 20] [--scenario highway_guardrails]
 
 Prints, per frame (median over frames, after warm-up): the radar simulation time (ray-cast + physics +
 fusion, `simulate_radars`), the raw ray-cast time of exactly the same rays cast alone in the same run, their
@@ -17,8 +17,9 @@ import time
 import numpy as np
 
 import sim.radar.simulate as radar_sim
+from scenarios.build import build
+from scenarios.spec import load_scenario
 from sim.radar import RadarConfig, simulate_radars
-from sim.radar.demo_scene import guardrail_highway
 from sim.radar.simulate import rig_rays
 from sim.raycast import make_caster
 from sim.rig import truckscenes_rig
@@ -40,11 +41,11 @@ STAGES = (
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=20)
-    parser.add_argument("--vehicles", type=int, default=20)
+    parser.add_argument("--scenario", default="highway_guardrails", help="library scenario or TOML file")
     parser.add_argument("--warmup", type=int, default=3)
     args = parser.parse_args()
 
-    scene = guardrail_highway(args.vehicles, seed=0)
+    scene = build(load_scenario(args.scenario)).scene
     caster = make_caster(scene)
     rig = truckscenes_rig()
     config = RadarConfig()
@@ -97,9 +98,7 @@ def main() -> None:
             setattr(radar_sim, name, fn)
 
     r, c = float(np.median(radar_ms)), float(np.median(cast_ms))
-    print(
-        f"scene: guardrail highway, {n_actors} actors ({args.vehicles} vehicles), TruckScenes rig, 6 radars"
-    )
+    print(f"scene: {args.scenario}, {n_actors} actors, TruckScenes rig, 6 radars")
     print(f"rays per frame: {rays_per_frame} ({rays_per_frame // len(rig.radars)} per radar)")
     d_med, d_min, d_max = np.median(detections), min(detections), max(detections)
     print(f"detections per frame: median {d_med:.0f} (min {d_min}, max {d_max})")

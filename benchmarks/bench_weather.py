@@ -2,9 +2,9 @@
 
     python benchmarks/bench_weather.py [--frames N] [--rig truckscenes|minimal]
 
-Scene: sim.weather.figure.highway_scene (motorway, truck, cars, guardrails); rig: TruckScenes-like (6 lidars,
-283k rays per frame). Two measurements of wall time, clear and weather interleaved frame by frame on the
-same frames, seed and ray caster (so both see the same machine load; medians over the frames):
+Scene: the highway_convoy library scenario (motorway, truck convoy, cars, guardrails); rig: TruckScenes-like
+(6 lidars, 283k rays per frame). Two measurements of wall time, clear and weather interleaved frame by frame
+on the same frames, seed and ray caster (so both see the same machine load; medians over the frames):
   frame   `Simulator.frame` (ray casting, returns, detection, ground truth of every point): median ms and
           the ratio weather / clear. Weather that adds points (the fog shell) also adds their ground truth.
   model   the weather model alone: `apply_lidar_weather` vs the clear `hard_target_returns` on the same
@@ -20,12 +20,13 @@ import time
 
 import numpy as np
 
+from scenarios.build import build
+from scenarios.spec import load_scenario
 from sim.lidar import hard_target_returns, sweep_rays
 from sim.materials import reflectivity_of
 from sim.rig import minimal_rig, truckscenes_rig
 from sim.simulate import SimConfig, Simulator
 from sim.weather import CLEAR, WEATHER_PRESETS, Weather, apply_lidar_weather
-from sim.weather.figure import highway_scene
 
 
 def timed(fn, *args):  # type: ignore[no-untyped-def]
@@ -57,7 +58,7 @@ def main() -> None:
     ap.add_argument("--rig", choices=("truckscenes", "minimal"), default="truckscenes")
     args = ap.parse_args()
     rig = truckscenes_rig() if args.rig == "truckscenes" else minimal_rig()
-    scene = highway_scene()
+    scene = build(load_scenario("highway_convoy")).scene
     clear = Simulator(scene, rig, 0, SimConfig(weather=CLEAR))
     clear.frame(0)  # build the ray caster and warm caches
     rays = sum(len(sweep_rays(m, scene.ego, 0.0, clear.config.timing)) for m in rig.lidars)

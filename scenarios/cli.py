@@ -55,6 +55,14 @@ def _demo(args: argparse.Namespace) -> int:
     return _run(args)
 
 
+def _figures(args: argparse.Namespace) -> int:
+    from scenarios.figures import write_figures
+
+    for path in write_figures(Path(args.out)):
+        print(path)
+    return 0
+
+
 def _scenarios(args: argparse.Namespace) -> int:
     from scenarios.spec import LIBRARY, library_names, load_scenario
 
@@ -91,6 +99,10 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--frames", type=int, default=5, help="frames to simulate (default: 5)")
     d.add_argument("--quiet", action="store_true", help="no progress bars")
     d.set_defaults(func=_demo)
+
+    fg = sub.add_parser("figures", help="draw the example radar and weather pictures (docs/images)")
+    fg.add_argument("out", nargs="?", default="docs/images", help="output folder (default: docs/images)")
+    fg.set_defaults(func=_figures)
 
     ls = sub.add_parser("scenarios", help="list the library scenarios")
     ls.set_defaults(func=_scenarios)

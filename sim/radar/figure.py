@@ -1,7 +1,7 @@
 """Bird's-eye view of a frame's radar detections over its lidar points.
 
     radar_bev_png(frame, "bev.png")          # any Frame: simulated (ghosts marked) or real (no truth)
-    python -m sim.radar.figure [OUT.png]     # the example docs/images/radar_bev_highway.png
+    testbed figures docs/images              # the committed example (a library scenario)
 
 Lidar points are grey. Radar detections are coloured by their ego-motion-compensated radial velocity,
 the paper's v_comp = v_r + u^T (radar_R_ego v_ego) (static world ~ 0, movers coloured by their own radial
@@ -13,13 +13,12 @@ signs, interference-corrupted detections with a black ring. Axes: ego frame at t
 from __future__ import annotations
 
 import os
-import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from dogflow.frame import Frame, RadarOrigin
+from sim.plotting import save_png_atomic
 
 Array = np.ndarray
 
@@ -144,41 +143,6 @@ def radar_bev_png(
     )
     ax.set_title(title or f"radar detections over lidar, frame {frame.timestamp_us} us")
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=out.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual permissions
-        os.replace(tmp, out)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    save_png_atomic(fig, out)
+    plt.close(fig)
     return out
-
-
-def example_frame(n_vehicles: int = 20, seed: int = 0) -> Frame:
-    """Frame 1 of the guardrail highway with the TruckScenes rig (lidar and radar)."""
-    from sim.radar.demo_scene import guardrail_highway
-    from sim.rig import truckscenes_rig
-    from sim.simulate import Simulator
-
-    return Simulator(guardrail_highway(n_vehicles, seed), truckscenes_rig(), seed=seed).frame(1)
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    out = Path(args[0]) if args else Path("docs/images/radar_bev_highway.png")
-    frame = example_frame()
-    title = (
-        "Guardrail highway, TruckScenes-like rig, 6 radars coloured by compensated Doppler; ghosts x, false "
-        "alarms +; oncoming cars alias (|v_r| > 44.5 m/s)"
-    )
-    print(radar_bev_png(frame, out, title=title))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,27 +1,20 @@
 """Figures of the weather models: one frame in bird's-eye view per preset, and point count vs range.
 
-    python -m sim.weather.figure OUT_DIR [--rig minimal|truckscenes] [--seed S]
-
-writes OUT_DIR/weather_bev.png and OUT_DIR/weather_points_vs_range.png (temporary file + rename) from a
-hand-built motorway scene: the ego truck in the right lane behind a truck, a car in the next lane, a dark
-car ahead, guardrails on both sides.
+`simulate_presets(scene, rig)` simulates one frame per preset; `write_bev` and `write_points_vs_range` draw
+them (temporary file + rename). `testbed figures` makes the committed examples from a library scenario.
 """
 
 from __future__ import annotations
 
-import argparse
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from dogflow.frame import ClutterKind
-from sim import assets
-from sim.motion import RigidMotion
-from sim.rig import Rig, minimal_rig, truckscenes_rig
-from sim.scene import Scene, SceneObject
+from sim.plotting import save_png_atomic
+from sim.rig import Rig
+from sim.scene import Scene
 from sim.simulate import SimConfig, Simulator
 from sim.weather.conditions import WEATHER_PRESETS, Weather
 
@@ -38,26 +31,6 @@ FIGURE_PRESETS = (
     "dense_fog",
 )
 KIND_COLOURS = {ClutterKind.FOG: "tab:blue", ClutterKind.RAIN: "tab:green", ClutterKind.SNOW: "tab:red"}
-
-
-def highway_scene(ego_speed_mps: float = 22.0) -> Scene:
-    """Motorway: road, guardrails at y = -8 m and y = +9 m, ego in the right lane (y = -5.25 m), a truck
-    (tractor + trailer) 40 m ahead, a car in the middle lane 15 m ahead, a dark car 70 m ahead on the left."""
-    objects = [
-        SceneObject(assets.road(800.0, 40.0)),
-        SceneObject(assets.guardrail(np.array([-400.0, -8.0]), np.array([400.0, -8.0]))),
-        SceneObject(assets.guardrail(np.array([-400.0, 9.0]), np.array([400.0, 9.0]))),
-    ]
-    shift = np.eye(4)
-    shift[0, 3] = -8.0  # trailer centre behind the tractor centre
-    truck_motion = RigidMotion((40.0, -5.25, 0.0), 0.0, (20.0, 0.0, 0.0))
-    objects += [
-        SceneObject(assets.tractor(), truck_motion, 1),
-        SceneObject(assets.trailer().transformed(shift), truck_motion, 2),
-        SceneObject(assets.car(), RigidMotion((15.0, -1.75, 0.0), 0.0, (26.0, 0.0, 0.0)), 3),
-        SceneObject(assets.car(paint="dark_paint"), RigidMotion((70.0, 1.75, 0.0), 0.0, (30.0, 0.0, 0.0)), 4),
-    ]
-    return Scene(tuple(objects), RigidMotion((0.0, -5.25, 0.0), 0.0, (ego_speed_mps, 0.0, 0.0)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,11 +52,9 @@ class WeatherFrame:
 
 
 def simulate_presets(
-    names: tuple[str, ...] | None = None, rig: Rig | None = None, seed: int = 0, frame: int = 0
+    scene: Scene, rig: Rig, names: tuple[str, ...] | None = None, seed: int = 0, frame: int = 0
 ) -> list[WeatherFrame]:
-    """One frame of `highway_scene` per weather preset (default FIGURE_PRESETS; same seed, same rays)."""
-    rig = rig or minimal_rig()
-    scene = highway_scene()
+    """One frame of `scene` per weather preset (default FIGURE_PRESETS; same seed, same rays)."""
     out = []
     for name in FIGURE_PRESETS if names is None else names:
         weather = WEATHER_PRESETS[name]
@@ -113,19 +84,6 @@ def _label(frame: WeatherFrame) -> str:
     if w.snowfall_rate_mmph:
         parts.append(f"{w.snowfall_rate_mmph:g} mm/h w.e.")
     return f"{frame.name}" + (f" ({', '.join(parts)})" if parts else "")
-
-
-def _save_atomic(fig: object, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)  # type: ignore[attr-defined]
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a figure is for everyone to read
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def _scatter(ax: object, fr: WeatherFrame, hard_size: float, clutter_size: float) -> list[str]:
@@ -184,7 +142,7 @@ def write_bev(frames: list[WeatherFrame], path: Path, zoom_m: float = 4.0) -> Pa
         fontsize=12,
     )
     fig.tight_layout()
-    _save_atomic(fig, path)
+    save_png_atomic(fig, path)
     plt.close(fig)
     return path
 
@@ -222,33 +180,9 @@ def write_points_vs_range(frames: list[WeatherFrame], path: Path, max_range_m: f
         ax.grid(alpha=0.3)
         ax.set_ylim(bottom=0.8)
     fig.tight_layout()
-    _save_atomic(fig, path)
+    save_png_atomic(fig, path)
     plt.close(fig)
     return path
 
 
-def write_figures(out_dir: Path, rig: Rig | None = None, seed: int = 0) -> tuple[Path, Path]:
-    """Both figures into out_dir; returns their paths."""
-    frames = simulate_presets(rig=rig, seed=seed)
-    out = Path(out_dir)
-    return (
-        write_bev(frames, out / "weather_bev.png"),
-        write_points_vs_range(frames, out / "weather_points_vs_range.png"),
-    )
-
-
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m sim.weather.figure", description=__doc__.splitlines()[0])
-    ap.add_argument("out_dir", type=Path)
-    ap.add_argument("--rig", choices=("minimal", "truckscenes"), default="minimal")
-    ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args(argv)
-    rig = minimal_rig() if args.rig == "minimal" else truckscenes_rig()
-    for p in write_figures(args.out_dir, rig, args.seed):
-        print(p)
-
-
-if __name__ == "__main__":
-    main()
-
-__all__ = ["highway_scene", "simulate_presets", "write_bev", "write_figures", "write_points_vs_range"]
+__all__ = ["FIGURE_PRESETS", "WeatherFrame", "simulate_presets", "write_bev", "write_points_vs_range"]

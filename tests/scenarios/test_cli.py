@@ -13,6 +13,7 @@ from scenarios import toml_write
 from scenarios.build import build
 from scenarios.simulate_run import run_key
 from scenarios.spec import load_scenario
+from sim.rig import minimal_rig
 from sim.simulate import Simulator
 
 VALIDATOR = Path(__file__).resolve().parents[3] / "shared" / "tools" / "validate_h5.py"
@@ -163,3 +164,18 @@ def test_run_simulates_estimates_and_writes_metrics(tiny, tmp_path):
 def test_run_on_a_missing_h5_exits_2(tmp_path):
     result = run_testbed("run", str(tmp_path / "none.h5"))
     assert result.returncode == 2 and "no such file" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_figures_command_draws_the_radar_and_weather_pictures(tmp_path, monkeypatch):
+    import scenarios.figures as figures
+    import sim.weather.figure as weather_figure
+
+    monkeypatch.setattr(weather_figure, "FIGURE_PRESETS", ("clear", "heavy_snow"))
+    monkeypatch.setattr(figures, "minimal_rig", lambda: minimal_rig().with_lidar_columns(0.05))
+    paths = figures.write_figures(tmp_path)
+    assert [p.name for p in paths] == [
+        "radar_bev_highway.png",
+        "weather_bev.png",
+        "weather_points_vs_range.png",
+    ]
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)

@@ -4,15 +4,15 @@ import dataclasses
 
 import numpy as np
 
-from sim.radar.demo_scene import guardrail_highway
 from sim.radar.figure import compensated_radial_velocity_mps, radar_bev_png
 from sim.rig import Rig, minimal_rig, truckscenes_rig
 from sim.simulate import Simulator
+from tests.library_scenes import library_scene
 
 
 def test_bev_png_is_written_atomically_with_and_without_truth(tmp_path):
     rig = Rig("mini", minimal_rig().lidars, truckscenes_rig().radars).with_lidar_columns(0.05)
-    frame = Simulator(guardrail_highway(6, seed=1), rig, seed=0).frame(0)
+    frame = Simulator(library_scene("highway_guardrails"), rig, seed=0).frame(0)
     out = radar_bev_png(frame, tmp_path / "figs" / "bev.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
     assert sorted(p.name for p in out.parent.iterdir()) == ["bev.png"]  # no temporary file left
@@ -23,7 +23,7 @@ def test_bev_png_is_written_atomically_with_and_without_truth(tmp_path):
 
 def test_compensation_zeroes_static_detections():
     rig = Rig("mini", minimal_rig().lidars, truckscenes_rig().radars).with_lidar_columns(0.05)
-    frame = Simulator(guardrail_highway(0, seed=1), rig, seed=0).frame(0)
+    frame = Simulator(library_scene("highway_guardrails", with_actors=False), rig, seed=0).frame(0)
     v = compensated_radial_velocity_mps(frame, 0.1)
     assert v is not None
     static = frame.radar_truth.origin == 0

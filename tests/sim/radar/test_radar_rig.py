@@ -12,11 +12,11 @@ from dogflow.frame import RadarOrigin
 from dogflow.h5io import frame_arrays
 from sim.motion import RigidMotion
 from sim.radar import RadarConfig, rig_scans, scan_time_for, simulate_radars
-from sim.radar.demo_scene import guardrail_highway
 from sim.raycast import make_caster
 from sim.rig import MountedRadar, Rig, minimal_rig, mount, truckscenes_rig
 from sim.scene import SceneObject
 from sim.simulate import SimConfig, Simulator
+from tests.library_scenes import library_scene
 from tests.sim.radar.helpers import GROUND_PLANE, actor, box, ground, oracle, rig_rng, scene
 
 RANGE_BINS = (0, 10, 25, 50, 100, 200, 300)
@@ -24,7 +24,7 @@ RANGE_BINS = (0, 10, 25, 50, 100, 200, 300)
 
 @pytest.fixture(scope="module")
 def highway():
-    sc = guardrail_highway(20, seed=0)
+    sc = library_scene("highway_guardrails")
     return sc, make_caster(sc)
 
 
@@ -151,7 +151,7 @@ def test_fused_positions_are_in_the_ego_frame_at_the_frame_time_and_vrel_stays_p
 
 
 def test_simulator_frames_carry_radar_detections_and_exact_truth():
-    sc = guardrail_highway(8, seed=2)
+    sc = library_scene("highway_guardrails")
     rig = Rig("mini", minimal_rig().lidars, truckscenes_rig().radars).with_lidar_columns(0.1)
     sim = Simulator(sc, rig, seed=4)
     frame = sim.frame(1)

@@ -9,10 +9,10 @@ from sim.materials import reflectivity_of
 from sim.rig import minimal_rig
 from sim.simulate import SimConfig, Simulator
 from sim.weather import CLEAR, WEATHER_PRESETS, Weather
-from sim.weather.figure import highway_scene
+from tests.library_scenes import library_scene
 
 RIG = minimal_rig().with_lidar_columns(0.25)
-SCENE = highway_scene()
+SCENE = library_scene("highway_convoy")
 
 
 def frame(weather: Weather, seed: int = 3, k: int = 1, flow_valid: bool = True):
