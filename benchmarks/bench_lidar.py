@@ -3,8 +3,9 @@
     python benchmarks/bench_lidar.py [SCENARIO] [--frames N]
 
 Reference: one Embree scene holding the static world and every actor placed at the frame time, cast once
-with embreex (2 threads, geometry ids only): the bare cost of the rays. Simulated: `Simulator.frame` with
-all lidars of the rig (per-ray times, per-actor casts, float64 refinement, physics, ground truth).
+with embreex (2 threads, geometry ids only): the bare cost of the rays. Simulated:
+all lidars of the rig (`Simulator.lidar_frame`: per-ray times, per-actor casts, float64 refinement,
+physics, exact ground truth of every point).
 Prints medians and the ratio; asserts nothing about time.
 """
 
@@ -55,7 +56,7 @@ def main() -> None:
     built = build(load_scenario(args.scenario))
     sim = Simulator(built.scene, built.rig, built.seed, built.config)
     pool = ThreadPoolExecutor(2)
-    sim.frame(0)  # warm caches
+    sim.lidar_frame(0)  # warm caches
     sim_times, raw_times, points = [], [], []
     for k in range(args.frames):
         t = sim.frame_time_s(k)
@@ -73,9 +74,9 @@ def main() -> None:
         raw_times.append(time.perf_counter() - start)
         time.sleep(0.2)  # let embree's build threads go idle before timing the simulator
         start = time.perf_counter()
-        frame = sim.frame(k)
+        scan, _ = sim.lidar_frame(k)
         sim_times.append(time.perf_counter() - start)
-        points.append(len(frame.lidar))
+        points.append(len(scan))
     n_rays = len(o)
     sim_ms, raw_ms = 1e3 * statistics.median(sim_times), 1e3 * statistics.median(raw_times)
     print(f"{args.scenario}, rig {built.rig.name}: {len(built.rig.lidars)} lidars, {n_rays:,} rays/frame")

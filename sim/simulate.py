@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dogflow.frame import ClutterKind, Frame, LidarScan, LidarTruth
+from dogflow.frame import ClutterKind, Frame, LidarScan, LidarTruth, RadarScan, RadarTruth
 from sim.groundtruth import lidar_truth
 from sim.lidar import Timing, detect, hard_target_returns, sweep_rays
 from sim.materials import reflectivity_of
@@ -114,11 +114,9 @@ class Simulator:
             stored, world_true, t, det.intensity, returns.object_index[d], returns.clutter_kind[d]
         )
 
-    def frame(self, k: int) -> Frame:
+    def lidar_frame(self, k: int) -> tuple[LidarScan, LidarTruth]:
+        """All lidars of frame k fused in the ego frame, with exact ground truth."""
         t = self.frame_time_s(k)
-        ego = self.scene.ego
-        pose = ego.pose(np.array([t]))[0]
-        next_pose = ego.pose(np.array([t + self.dt_s]))[0]
         sweeps = [
             self.lidar_sweep(i, t, self.rng(k, i), self.rng(k, i, stream=1))
             for i in range(len(self.rig.lidars))
@@ -134,27 +132,37 @@ class Simulator:
             (sweep.times_s - t).astype(np.float32),
             self.rig.ego_T_lidar,
         )
-        truth: LidarTruth = lidar_truth(
+        truth = lidar_truth(
             self.scene,
             sweep.object_index,
             sweep.world_true_m,
             sweep.times_s,
             sweep.stored_m,
-            pose,
-            next_pose,
+            self.scene.ego.pose(np.array([t]))[0],
+            self.scene.ego.pose(np.array([t + self.dt_s]))[0],
             self.dt_s,
             sweep.clutter_kind,
             self.config.clutter_flow_valid,
         )
-        radar, radar_truth = simulate_radars(
+        return scan, truth
+
+    def radar_frame(self, k: int) -> tuple[RadarScan, RadarTruth]:
+        """All radars at their scans closest to frame k, fused in the ego frame, with exact truth."""
+        return simulate_radars(
             self.scene,
             self.caster,
             self.rig,
-            t,
+            self.frame_time_s(k),
             self.config.radar,
             lambda i, stream: self.rng(k, 100 + i, stream),
             self.config.weather.rain_rate_mmph,
         )
+
+    def frame(self, k: int) -> Frame:
+        t = self.frame_time_s(k)
+        pose, next_pose = self.scene.ego.pose(np.array([t, t + self.dt_s]))
+        scan, truth = self.lidar_frame(k)
+        radar, radar_truth = self.radar_frame(k)
         return Frame(
             timestamp_us=self.timestamp_us(t),
             pose=pose,
