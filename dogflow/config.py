@@ -33,6 +33,9 @@ class RadarConfig:
     compensation: Compensation = "rigid"  # [ours]; paper formula and released variant as switches
     dynamic_test: Literal["norm", "any_component"] = "norm"  # [paper Eq. 2]
     dynamic_threshold_mps: float = 0.05  # δ_dyn [paper §Implementation Details]
+    # line of sight from each detection's position at its radar's own scan time (`radar_dt`) [ours]; the
+    # paper and the released code use the fused reference-frame position (no time-offset compensation)
+    scan_time_geometry: bool = True
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -221,7 +224,10 @@ def released() -> DoGFlowConfig:
     return DoGFlowConfig(
         name="released",
         radar=RadarConfig(
-            compensation="translation", dynamic_test="any_component", dynamic_threshold_mps=0.5
+            compensation="translation",
+            dynamic_test="any_component",
+            dynamic_threshold_mps=0.5,
+            scan_time_geometry=False,
         ),
         ccl=CCLConfig(velocity_feature="raw_vrel"),
         velocity=VelocityConfig(max_speed_mps=40.0),

@@ -52,6 +52,31 @@ def se3_log(transform: Array) -> tuple[Array, Array]:
     return v_inv @ transform[:3, 3], w
 
 
+def se3_exp(u: Array, w: Array) -> Array:
+    """(4, 4) exp([w, u]^): the rigid motion of a constant twist (translation part u, rotation vector w)."""
+    theta = float(np.linalg.norm(w))
+    big_w = _skew(w)
+    if theta < 1e-6:
+        rot = np.eye(3) + big_w + 0.5 * big_w @ big_w
+        v = np.eye(3) + 0.5 * big_w + big_w @ big_w / 6.0
+    else:
+        rot = np.eye(3) + np.sin(theta) / theta * big_w + (1 - np.cos(theta)) / theta**2 * big_w @ big_w
+        v = (
+            np.eye(3)
+            + (1 - np.cos(theta)) / theta**2 * big_w
+            + (theta - np.sin(theta)) / theta**3 * big_w @ big_w
+        )
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = rot, v @ u
+    return out
+
+
+def ego_motion_over(ego_motion: Array, dt_s: float, offset_s: float) -> Array:
+    """(4, 4) map from ego coordinates at t to those at t + offset_s (the pair's constant twist)."""
+    v, omega = ego_twist(ego_motion, dt_s)
+    return se3_exp(-offset_s * v, -offset_s * omega)
+
+
 def ego_twist(ego_motion: Array, dt_s: float) -> tuple[Array, Array]:
     """Constant body twist over the pair: (v_mps, omega_radps), (3,) float64 each, in ego axes at t."""
     if not dt_s > 0:

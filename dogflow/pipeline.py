@@ -109,7 +109,14 @@ def estimate_flow(pair: FramePair, config: DoGFlowConfig, timer: StageTimer | No
 
     with t("1 ego compensation"):
         comp = compensate_doppler(
-            radar.points_m, radar.vrel_mps, radar.radar_id, radar.ego_T_radar, ego_motion, dt, config.radar
+            radar.points_m,
+            radar.vrel_mps,
+            radar.radar_id,
+            radar.ego_T_radar,
+            ego_motion,
+            dt,
+            config.radar,
+            radar.time_offset_s.astype(np.float64),
         )
     with t("2 dynamic radar"):
         radar_dynamic = classify_dynamic(comp, config.radar)

@@ -9,7 +9,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from dogflow.config import CCLConfig, RadarConfig
-from dogflow.kinematics import sensor_velocities
+from dogflow.frame import transform_points
+from dogflow.kinematics import ego_motion_over, sensor_velocities
 from dogflow.neighbours import Backend, pairs_within
 
 Array = np.ndarray
@@ -46,13 +47,30 @@ def compensate_doppler(
     ego_motion: Array,
     dt_s: float,
     config: RadarConfig,
+    time_offset_s: Array | None = None,
 ) -> CompensatedRadar:
     """Stage 1. points_m (M, 3) ego frame; vrel_mps (M, 3) v_r u in each radar's frame; radar_id (M,) uint8;
-    ego_T_radar (R, 4, 4); ego_motion (4, 4) = inv(pose_next) @ pose_current; dt_s > 0."""
+    ego_T_radar (R, 4, 4); ego_motion (4, 4) = inv(pose_next) @ pose_current; dt_s > 0; time_offset_s (M,)
+    scan time of each detection's radar minus the frame time.
+
+    The line of sight is the direction the radar measured along, at its own scan time. Fused positions are
+    given in the ego frame at the frame time; with `config.scan_time_geometry` each is first moved back into
+    the ego frame at its scan time (exact for the pair's constant twist). Without it (the released code, and
+    the paper's formula), a 25 ms offset at 22 m/s shifts a guardrail point 3 m away by 0.55 m and leaves
+    metres per second of residual Doppler on the static world.
+    """
     rid = radar_id.astype(np.int64)
     rot = ego_T_radar[:, :3, :3]  # ego_R_radar
     origin = ego_T_radar[:, :3, 3]
-    p_radar = np.einsum("mji,mj->mi", rot[rid], points_m - origin[rid])  # radar_R_ego (p - r)
+    at_scan = np.array(points_m, dtype=np.float64)
+    if config.scan_time_geometry and time_offset_s is not None and len(points_m):
+        for offset in np.unique(time_offset_s):
+            if offset != 0.0:
+                rows = time_offset_s == offset
+                at_scan[rows] = transform_points(
+                    ego_motion_over(ego_motion, dt_s, float(offset)), at_scan[rows]
+                )
+    p_radar = np.einsum("mji,mj->mi", rot[rid], at_scan - origin[rid])  # radar_R_ego (p - r)
     norm = np.linalg.norm(p_radar, axis=1, keepdims=True)
     los_radar = p_radar / np.maximum(norm, 1e-9)
     los_ego = np.einsum("mij,mj->mi", rot[rid], los_radar)

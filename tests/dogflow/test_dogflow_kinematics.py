@@ -50,3 +50,16 @@ def test_turning_truck_sensor_velocity_matches_finite_difference():
 def test_non_positive_dt_is_input_error():
     with pytest.raises(InputError):
         ego_twist(np.eye(4), 0.0)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=6, max_size=6), st.floats(-1.0, 1.0))
+def test_motion_over_a_fraction_of_the_pair_is_the_twist_scaled(x, fraction):
+    from dogflow.kinematics import ego_motion_over, se3_exp
+
+    v, w, dt = np.array(x[:3]), np.array(x[3:]) * 0.5, 0.1
+    np.testing.assert_allclose(se3_exp(v, w), expm(_hat(v, w)), atol=1e-9)
+    ego_motion = np.linalg.inv(expm(_hat(v, w) * dt))
+    np.testing.assert_allclose(ego_motion_over(ego_motion, dt, dt), ego_motion, atol=1e-9)
+    expected = np.linalg.inv(expm(_hat(v, w) * dt * fraction))
+    np.testing.assert_allclose(ego_motion_over(ego_motion, dt, dt * fraction), expected, atol=1e-9)

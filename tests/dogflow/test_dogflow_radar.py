@@ -80,3 +80,34 @@ def test_ccl_splits_by_space_and_velocity_and_handles_empty():
     # strict thresholds: exactly 3.0 m apart is not an edge
     two = cluster_ccl(np.array([[0, 0, 0], [3.0, 0, 0]]), np.zeros((2, 3)), np.ones(2, bool), CCLConfig())
     assert two.tolist() == [0, 1]
+
+
+def test_scan_time_geometry_removes_the_time_offset_residual():
+    """Radars scan 25 ms / -17 ms off the frame time; fused positions are in the ego frame at the frame time.
+    Static points compensate to zero only when the line of sight is taken where the radar measured it."""
+    rng = np.random.default_rng(1)
+    tfs = _rig()
+    v, w, dt = np.array([22.0, 0, 0]), np.array([0, 0, 0.1]), 0.1
+    world_t_scan = {0: 0.025, 1: -0.017}
+    pts_scan = rng.uniform([3, -10, 0], [30, 10, 2], (40, 3))  # ego frame at each radar's scan time
+    rid = rng.integers(0, 2, 40)
+    vrel = _measure(pts_scan, np.zeros((40, 3)), rid, tfs, v, w)
+    offsets = np.array([world_t_scan[k] for k in rid])
+    # ego frame at scan time -> ego frame at the frame time: the scan-time frame's pose exp(offset twist)
+    pts_ref = np.array(
+        [(expm(_hat(v, w) * o) @ np.r_[p, 1.0])[:3] for p, o in zip(pts_scan, offsets, strict=True)]
+    )
+    motion = _motion(v, w, dt)
+    fixed = compensate_doppler(pts_ref, vrel, rid.astype(np.uint8), tfs, motion, dt, RadarConfig(), offsets)
+    np.testing.assert_allclose(fixed.v_comp_mps, 0.0, atol=1e-8)
+    naive = RadarConfig(scan_time_geometry=False)
+    plain = compensate_doppler(pts_ref, vrel, rid.astype(np.uint8), tfs, motion, dt, naive, offsets)
+    # a 0.4-0.55 m shift at 22 m/s: most static points look dynamic at δ_dyn = 0.05 m/s
+    assert classify_dynamic(plain, RadarConfig()).mean() > 0.5
+
+
+def _hat(v, w):
+    m = np.zeros((4, 4))
+    m[:3, :3] = [[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]
+    m[:3, 3] = v
+    return m
