@@ -15,8 +15,7 @@ from scenarios.simulate_run import run_key
 from scenarios.spec import load_scenario
 from sim.rig import minimal_rig
 from sim.simulate import Simulator
-
-VALIDATOR = Path(__file__).resolve().parents[3] / "shared" / "tools" / "validate_h5.py"
+from tests.validator import validate_h5
 
 TINY = """
 [scenario]
@@ -79,7 +78,7 @@ def test_simulate_writes_a_valid_file_and_the_resolved_scenario(tiny, tmp_path):
     h5 = tmp_path / "out" / "tiny.h5"
     assert "lidar points / frame" in result.stdout
     assert (tmp_path / "out" / "tiny.scenario.toml").is_file()
-    check = subprocess.run([sys.executable, str(VALIDATOR), str(h5)], capture_output=True, text=True)
+    check = validate_h5(h5)
     assert check.returncode == 0, check.stdout
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["tiny.h5", "tiny.scenario.toml"]
 
@@ -155,9 +154,7 @@ def test_run_simulates_estimates_and_writes_metrics(tiny, tmp_path):
     with h5py.File(out / "tiny.h5") as f:
         first = f[sorted(f.keys(), key=int)[0]]
         assert first["dogflow"].shape == first["flow"].shape and first["pc_dynamic_mask"].dtype == bool
-    check = subprocess.run(
-        [sys.executable, str(VALIDATOR), str(out / "tiny.h5")], capture_output=True, text=True
-    )
+    check = validate_h5(out / "tiny.h5")
     assert check.returncode == 0, check.stdout
 
 

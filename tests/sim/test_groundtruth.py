@@ -1,9 +1,5 @@
 """Exact ground-truth flow: translating and yawing actors, static world under a turning ego, file validity."""
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -16,8 +12,8 @@ from sim.rig import minimal_rig
 from sim.scene import SceneObject
 from sim.simulate import SimConfig, Simulator
 from tests.sim.scenes import box_asset, plane_asset, scene_of
+from tests.validator import validate_h5
 
-VALIDATOR = Path(__file__).resolve().parents[3] / "shared" / "tools" / "validate_h5.py"
 TURNING_EGO = RigidMotion((0.0, 0.0, 0.0), 0.1, (15.0, 0.0, 0.0), 0.2)
 RIG = minimal_rig().with_lidar_columns(0.5)
 
@@ -94,7 +90,7 @@ def test_simulated_file_passes_the_trainer_layout_validator(tmp_path):
     )
     sim = Simulator(scene, RIG, seed=3, config=SimConfig(timing=Timing.RAW))
     path = write_scene(tmp_path / "scene.h5", [sim.frame(k) for k in range(3)])
-    result = subprocess.run([sys.executable, str(VALIDATOR), str(path)], capture_output=True, text=True)
+    result = validate_h5(path)
     assert result.returncode == 0, result.stdout
 
 
