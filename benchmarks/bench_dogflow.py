@@ -11,6 +11,7 @@ ratio, and every difference between the two outputs. It never asserts a time.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import sys
 import time
@@ -82,6 +83,12 @@ def main() -> None:
     ap.add_argument("--noise", type=float, default=0.05, help="Doppler noise, m/s")
     ap.add_argument("--presets", default="paper,released")
     ap.add_argument("--seeds", default="1", help="comma-separated scene seeds")
+    ap.add_argument(
+        "--scope",
+        choices=("all", "relevant"),
+        default="all",
+        help="lidar.scope of the fast path (relevant: opt-in)",
+    )
     args = ap.parse_args()
     estimate_flow(
         make_pair(highway(2, lidar_points=5000, radar_static=100)), preset("paper")
@@ -95,6 +102,7 @@ def main() -> None:
         )
         for name in args.presets.split(","):
             cfg = preset(name)
+            cfg = dataclasses.replace(cfg, lidar=dataclasses.replace(cfg.lidar, scope=args.scope))
             fast, t_fast, total_fast = _run(pair, cfg, args.repeat)
             ref, t_ref, total_ref = _run(pair, cfg.as_reference(), 1)
             print(

@@ -120,9 +120,9 @@ class LidarClusteringConfig:
     cluster_selection_epsilon_m: float = 0.9  # [released]
     use_intensity_feature: bool = False  # [paper] x, y, z; [released] x, y, z and intensity
     reassign_max_m: float = 0.5  # δ_neighbor [paper]; [released] 0.5 squared -> 0.7071 m
-    # "relevant": HDBSCAN only on the linkage groups that hold a point associated with a dynamic radar point
-    # (every other cluster is static whatever its label) [ours]; "all": every non-ground point (reference)
-    scope: Literal["relevant", "all"] = "relevant"
+    # "all": HDBSCAN on every clustering input point, exactly as the method [paper, released]; "relevant":
+    # only near seeds (a faster approximation, opt-in: it changes a few labels, see docs/dogflow-configs.md)
+    scope: Literal["relevant", "all"] = "all"
     # groups = components of occupied voxels of this size, 26-connected: any two points closer than this
     # share a group; must exceed cluster_selection_epsilon_m [ours]
     group_linkage_m: float = 2.0

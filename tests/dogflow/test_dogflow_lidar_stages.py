@@ -97,14 +97,15 @@ def test_hdbscan_two_blobs_and_all_noise():
     # relevant scope: only the seeded blob is clustered, and it is one cluster as with "all"
     seed = np.zeros(len(pts), bool)
     seed[5] = True
-    rel = cluster_lidar(pts, inten, inp, seed, LidarClusteringConfig(full_fraction=1.0))
+    rel = cluster_lidar(pts, inten, inp, seed, LidarClusteringConfig(scope="relevant", full_fraction=1.0))
     assert (rel[200:] == UNCLUSTERED).all() and len(np.unique(rel[:200])) == 1 and rel[0] >= 0
     # the seeded group holds most of the input (200 of 350): everything is clustered exactly as with "all"
-    full = cluster_lidar(pts, inten, inp, seed, LidarClusteringConfig(full_fraction=0.5))
+    full = cluster_lidar(pts, inten, inp, seed, LidarClusteringConfig(scope="relevant", full_fraction=0.5))
     assert np.array_equal(full, lab)
-    # no seed: nothing is clustered (every cluster would be static)
+    # no seed: the relevant scope clusters nothing (every cluster would be static)
+    no_seed = np.zeros(len(pts), bool)
     assert (
-        cluster_lidar(pts, inten, inp, np.zeros(len(pts), bool), LidarClusteringConfig()) == UNCLUSTERED
+        cluster_lidar(pts, inten, inp, no_seed, LidarClusteringConfig(scope="relevant")) == UNCLUSTERED
     ).all()
     # fewer input points than min_cluster_size: all noise
     few = pts[:4]
