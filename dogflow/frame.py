@@ -217,6 +217,8 @@ class LidarTruth:
 
     def __post_init__(self) -> None:
         _check("truth.flow_m", self.flow_m, (None, 3))
+        if self.velocity_mps is not None:
+            _check("truth.velocity_mps", self.velocity_mps, (None, 3))
         _check_rows(
             "truth",
             len(self.flow_m),

@@ -20,6 +20,13 @@ from dogflow.errors import InputError
 from dogflow.frame import Frame, LidarScan, LidarTruth, RadarScan, RadarTruth
 
 COMPLETE_ATTR = "complete"  # set on a group once all of its datasets are written
+RADAR_TRUTH_KEYS = (
+    "sim_radar_instance_id",
+    "sim_radar_category",
+    "sim_radar_velocity",
+    "sim_radar_origin",
+    "sim_radar_source_instance",
+)
 
 
 def _group_name(frame: Frame) -> str:
@@ -72,8 +79,25 @@ def frame_arrays(frame: Frame) -> dict[str, np.ndarray]:
 
 
 def frame_from_group(name: str, group: h5py.Group, where: str = "") -> Frame:
-    """Rebuild a Frame from one h5 group; missing optional keys get neutral defaults."""
+    """Rebuild a Frame from one h5 group; missing optional keys get neutral defaults.
 
+    Any problem raises InputError naming the file and the frame group.
+    """
+    try:
+        return _frame_from_group(name, group, where)
+    except InputError as exc:
+        label = f"{where}:{name}"
+        raise InputError(str(exc) if str(exc).startswith(label) else f"{label}: {exc}") from None
+
+
+def _index_u8(label: str, key: str, values: np.ndarray, count: int) -> np.ndarray:
+    """Sensor indices as uint8, refusing values a cast would wrap."""
+    if len(values) and (values.min() < 0 or values.max() >= min(count, 256)):
+        raise InputError(f"{label}: `{key}` holds {int(values.max())}; allowed: 0..{min(count, 256) - 1}")
+    return values.astype(np.uint8)
+
+
+def _frame_from_group(name: str, group: h5py.Group, where: str) -> Frame:
     def get(key: str) -> np.ndarray | None:
         return np.asarray(group[key]) if key in group else None
 
@@ -93,7 +117,7 @@ def frame_from_group(name: str, group: h5py.Group, where: str = "") -> Frame:
     lidar = LidarScan(
         raw[:, :3].astype(np.float64),
         intensity.astype(np.float32),
-        np.zeros(n, np.uint8) if lidar_id is None else lidar_id.astype(np.uint8),
+        np.zeros(n, np.uint8) if lidar_id is None else _index_u8(label, "lidar_id", lidar_id, 256),
         np.zeros(n, np.float32) if lidar_dt is None else lidar_dt.astype(np.float32),
         np.eye(4)[None] if centers is None or len(centers) == 0 else centers.astype(np.float64),
     )
@@ -111,7 +135,9 @@ def frame_from_group(name: str, group: h5py.Group, where: str = "") -> Frame:
             radar_raw[:, :3].astype(np.float64),
             radar_raw[:, 3:6].astype(np.float64),
             radar_raw[:, 6].astype(np.float32),
-            np.zeros(m, np.uint8) if rid is None else rid.astype(np.uint8),
+            np.zeros(m, np.uint8)
+            if rid is None
+            else _index_u8(label, "radar_id", rid, 256 if tfs is None else len(tfs)),
             np.eye(4)[None] if tfs is None or len(tfs) == 0 else tfs.astype(np.float64),
             np.zeros(m, np.float32) if rdt is None else rdt.astype(np.float32),
         )
@@ -132,7 +158,11 @@ def frame_from_group(name: str, group: h5py.Group, where: str = "") -> Frame:
             get("sim_clutter_kind"),
         )
     radar_truth = None
-    if "sim_radar_origin" in group:
+    present = [k for k in RADAR_TRUTH_KEYS if k in group]
+    if present and len(present) != len(RADAR_TRUTH_KEYS):
+        absent = sorted(set(RADAR_TRUTH_KEYS) - set(present))
+        raise InputError(f"{label}: radar truth keys incomplete, missing {absent}; give all of them or none")
+    if present:
         radar_truth = RadarTruth(
             np.asarray(group["sim_radar_instance_id"]).astype(np.int32),
             np.asarray(group["sim_radar_category"]).astype(np.uint8),

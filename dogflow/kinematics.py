@@ -6,6 +6,11 @@ the current one. Assuming a constant body twist (v, ω) over Δt — v the veloc
 the angular velocity, both in ego axes — M⁻¹ = exp(Δt [ω, v]^), so (v, ω) = log(M⁻¹) / Δt exactly
 (SE(3) logarithm). A body-fixed point at r (ego frame; e.g. a radar) then moves with v + ω × r in ego
 axes, constant over Δt.
+
+An accelerating ego has no constant twist: log(M⁻¹) / Δt is then its mean over the pair, the velocity at
+about t + Δt/2. A radar scanning at t + δ (|δ| <= 25 ms) moves with a·(δ − Δt/2) more than that — 0.075 m/s
+at 1.5 m/s² braking, above the paper's δ_dyn = 0.05 m/s. That residual is a limit of compensating from the
+pose change, which the paper and the released code share; the testbed shows it, it does not hide it.
 """
 
 from __future__ import annotations

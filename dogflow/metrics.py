@@ -91,6 +91,14 @@ def _mean_present(values: Iterable[float | None]) -> tuple[float | None, int]:
     return (float(np.mean(present)) if present else None), len(present)
 
 
+def _mean_of_bins(values: Iterable[float | None]) -> tuple[float | None, int]:
+    """The protocol's "Mean": the unweighted mean over every range bin, missing unless all have data
+    (a mean over the bins present would not compare across runs); count = bins with data."""
+    values = list(values)
+    present = [v for v in values if v is not None]
+    return (float(np.mean(present)) if len(present) == len(values) else None), len(present)
+
+
 @dataclass
 class FlowMetrics:
     """Accumulates flow metrics over frames: `add` per frame, `rows()` at the end."""
@@ -175,7 +183,7 @@ class FlowMetrics:
                         "flow", "range-wise EPE", "all", motion, lab, t.count[("range", motion, lab)], v
                     )
                 )
-            mean, n = _mean_present(per_bin)
+            mean, n = _mean_of_bins(per_bin)
             out.append(MetricRow("flow", "range-wise EPE", "all", motion, "mean", n, mean))
             for name, bins in _summaries(labels):
                 s = sum(t.sum[("range", motion, lab)] for lab in bins)
@@ -186,7 +194,7 @@ class FlowMetrics:
             v = t.value(("iou", lab))
             ious.append(v)
             out.append(MetricRow("flow", "dynamic IoU", "all", "all", lab, t.count[("iou", lab)], v))
-        mean, n = _mean_present(ious)
+        mean, n = _mean_of_bins(ious)
         out.append(MetricRow("flow", "dynamic IoU", "all", "all", "mean", n, mean))
         for name, bins in _summaries(labels):
             s = sum(t.sum[("iou", lab)] for lab in bins)

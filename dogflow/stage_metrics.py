@@ -154,7 +154,8 @@ class StageMetrics:
             lt = frame.truth
             a = est.vote_radar
             has = a >= 0
-            r_inst = np.where(has, rt.instance_id[np.maximum(a, 0)], -1)
+            r_inst = np.full(len(a), -1, np.int64)
+            r_inst[has] = rt.instance_id[a[has]]
             obj = has & (lt.instance_id > 0)
             bg = has & (lt.instance_id == 0)
             _rate(
@@ -164,7 +165,8 @@ class StageMetrics:
                 obj,
             )
             _rate(t, ("6 association", "accuracy", "background", "all", "all"), bg & (r_inst == 0), bg)
-            ghost = has & np.where(has, rt.is_ghost[np.maximum(a, 0)], False)
+            ghost = np.zeros(len(a), bool)
+            ghost[has] = rt.is_ghost[a[has]]
             _rate(t, ("6 association", "to ghost share", "all", "all", "all"), ghost, has)
         else:
             for key in _ASSOC_KEYS:

@@ -68,10 +68,8 @@ def _actor_assets(a: dict[str, Any], base_dir: str) -> list[assets.Asset]:
 
 def _static_objects(spec: ScenarioSpec) -> tuple[list[SceneObject], list[ReflectorPlane]]:
     road = spec.road
-    objects = [SceneObject(assets.road(road["length_m"], road["width_m"], road["slope"]))]
-    slope = road["slope"]
-    normal = np.array([-slope, 0.0, 1.0]) / math.hypot(slope, 1.0)
-    reflectors = [ReflectorPlane("ground", (0.0, 0.0, 0.0), tuple(normal))]
+    objects = [SceneObject(assets.road(road["length_m"], road["width_m"]))]
+    reflectors = [ReflectorPlane("ground", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0))]
     for g in spec.statics["guardrail"]:
         objects.append(SceneObject(assets.guardrail(g["start_m"], g["end_m"], g["post_spacing_m"])))
         reflectors.append(_vertical_plane("guardrail", g["start_m"], g["end_m"], 0.75))
@@ -103,36 +101,58 @@ def _vertical_plane(
 def apply_overrides(
     obj: Any, overrides: dict[str, Any], path: str, source: str, skip: tuple[str, ...] = ()
 ) -> Any:
-    """dataclasses.replace with type checks: keys must be fields; values must match the defaults' types."""
+    """dataclasses.replace with type checks: keys must be fields, values must have the defaults' types,
+    nested config tables recurse; the model's own validation then checks ranges."""
     if not overrides:
         return obj
+    if not isinstance(overrides, dict):
+        raise InputError(f"{source}: {path}: expected a table, got {overrides!r}")
     names = [f.name for f in dataclasses.fields(obj) if f.name not in skip]
     typed: dict[str, Any] = {}
     for key, value in overrides.items():
         if key not in names:
             raise InputError(f"{source}: {path}.{key}: unknown key; allowed keys: {', '.join(names)}")
         current = getattr(obj, key)
-        where = f"{source}: {path}.{key}"
-        if isinstance(current, bool):
-            if not isinstance(value, bool):
-                raise InputError(f"{where}: {value!r} is not true/false")
-        elif isinstance(current, int | float):
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise InputError(f"{where}: {value!r} is not a finite number")
-            if isinstance(current, int) and not isinstance(value, int):
-                raise InputError(f"{where}: {value!r} is not an integer")
-            value = type(current)(value)
-        elif isinstance(current, tuple):
-            if not isinstance(value, list) or len(value) != len(current):
-                raise InputError(f"{where}: {value!r} is not a list of {len(current)} values")
-            value = tuple(float(v) for v in value)
-        elif isinstance(current, str) and not isinstance(value, str):
-            raise InputError(f"{where}: {value!r} is not a string")
-        typed[key] = value
+        if dataclasses.is_dataclass(current) and not isinstance(current, type):
+            typed[key] = apply_overrides(current, value, f"{path}.{key}", source)
+        else:
+            typed[key] = _typed_value(current, value, f"{source}: {path}.{key}")
     try:
         return dataclasses.replace(obj, **typed)
     except InputError as exc:
         raise InputError(f"{source}: {path}: {exc}") from None
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _typed_value(current: Any, value: Any, where: str) -> Any:
+    """`value` converted to the type of `current` (a field's default), or one InputError saying why not."""
+    if isinstance(current, bool):
+        if not isinstance(value, bool):
+            raise InputError(f"{where}: {value!r} is not true/false")
+        return value
+    if isinstance(current, int | float) or current is None:  # None: an optional number
+        if not _is_number(value):
+            raise InputError(f"{where}: {value!r} is not a finite number")
+        if isinstance(current, int) and not isinstance(value, int):
+            raise InputError(f"{where}: {value!r} is not an integer")
+        return type(current)(value) if current is not None else float(value)
+    if isinstance(current, str):
+        if not isinstance(value, str):
+            raise InputError(f"{where}: {value!r} is not a string")
+        return value
+    if isinstance(current, tuple):
+        fixed = 0 < len(current) <= 3 and all(_is_number(c) for c in current)  # a vector, e.g. [lo, hi]
+        if not isinstance(value, list) or (fixed and len(value) != len(current)):
+            size = f"{len(current)} " if fixed else ""
+            raise InputError(f"{where}: {value!r} is not a list of {size}values")
+        items = [tuple(v) if isinstance(v, list) else v for v in value]
+        if not all(_is_number(v) or (isinstance(v, tuple) and all(_is_number(x) for x in v)) for v in items):
+            raise InputError(f"{where}: {value!r} holds something that is not a finite number")
+        return tuple(tuple(float(x) for x in v) if isinstance(v, tuple) else float(v) for v in items)
+    raise InputError(f"{where}: cannot be set from a scenario file")
 
 
 def _rig(spec: ScenarioSpec) -> Rig:

@@ -223,7 +223,8 @@ def format_tables(result: RunResult) -> str:
         for r in rows:
             if r.metric == "three-way EPE":
                 lines.append(
-                    f"three-way EPE {r.cls:<5} ({r.range_bin}): {_fmt(r.value)} m  [{r.count} frames]"
+                    f"three-way EPE {r.cls:<5} ({r.range_bin}): {_fmt(r.value)} m  "
+                    f"[{r.count} {'classes' if r.cls == 'mean' else 'frames'}]"
                 )
         for r in rows:
             if r.metric == "bucket-normalized EPE" and r.cls == "mean":

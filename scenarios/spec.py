@@ -3,7 +3,7 @@
 Sections (every key documented in docs/scenarios.md):
   [scenario]  name, description, frames, seed, rig, start_time_s
   [ego]       x_m, y_m, yaw_deg, speed_mps, yaw_rate_degps, accel_mps2
-  [road]      length_m, width_m, slope
+  [road]      length_m, width_m
   [[guardrail]] [[wall]] [[jersey_barrier]] [[pole]] [[sign]] [[building]]   static world
   [[actor]]   kind, position_m, yaw_deg, speed_mps, lateral_speed_mps, yaw_rate_degps, accel_mps2,
               repeat, spacing_m, paint, mesh, category, material
@@ -67,7 +67,6 @@ ROAD = Table(
     {
         "length_m": Field("float", 1000.0, lo=10, hi=20_000),
         "width_m": Field("float", 40.0, lo=3, hi=2_000),
-        "slope": Field("float", 0.0, lo=-0.15, hi=0.15, doc="rise over run along x"),
     }
 )
 LINE = {"start_m": required("xy"), "end_m": required("xy")}

@@ -10,8 +10,9 @@ dark and far targets fade out gradually and earlier than bright ones. Range nois
 Intensity calibration: the reported intensity is a range-compensated reflectivity, I = rho cos(theta) T(R)
 (the sensor compensates 1/R^2 but cannot know the weather's T), with log-normal speckle, clipped to [0, 1]
 and quantised to 8 bits (k / 255), as long-range automotive units report calibrated reflectivity 0-255.
-On this scale DoGFlow's threshold 0.008 is 2/255: hard targets (rho >= 0.03 at moderate incidence) lie
-above it, and weather clutter (drop/flake returns ~1e-3, see the weather models) lies below, as on real data.
+On this scale DoGFlow's threshold 0.008 falls between the levels 2/255 = 0.0078 and 3/255 = 0.0118, so levels
+0-2 count as weather noise: hard targets (rho cos(theta) >= ~0.012) lie above it, and weather clutter
+(drop / flake returns ~1e-3, see the weather models) lies below, as on real data.
 """
 
 from __future__ import annotations

@@ -72,8 +72,8 @@ class RigidMotion:
     def stop_time_s(self) -> float:
         """Time at which braking (a < 0) brings forward speed to zero; inf when it never stops."""
         vx = self.velocity_body_mps[0]
-        if self.accel_mps2 < 0 and vx > 0:
-            return -vx / self.accel_mps2
+        if self.accel_mps2 < 0 and vx >= 0:
+            return -vx / self.accel_mps2  # 0 when braking from standstill: it stays put
         return np.inf
 
     def _moving_time(self, t_s: Array) -> Array:

@@ -32,7 +32,8 @@ def test_range_wise_epe_iou_and_missing_bins():
     miss = _get(rows, "range-wise EPE", "all", "dynamic", "75-100")
     assert miss.value is None and miss.count == 0
     assert _get(rows, "range-wise EPE", "all", "static", "50-75").value == pytest.approx(0.1)
-    assert _get(rows, "range-wise EPE", "all", "dynamic", "mean").value == pytest.approx(0.15)  # bins present
+    mean = _get(rows, "range-wise EPE", "all", "dynamic", "mean")
+    assert mean.value is None and mean.count == 2  # the five-bin mean is missing while bins are empty
     assert _get(rows, "range-wise EPE", "all", "dynamic", "35+ summary").value == pytest.approx(0.0)
     # IoU: predicted dynamic {0, 1, 2}, true dynamic {0, 1}
     assert _get(rows, "dynamic IoU", "all", "all", "all").value == pytest.approx(2 / 3)

@@ -57,3 +57,26 @@ def test_run_without_truth_has_no_flow_rows(tmp_path):
     res = run_frames(frames, "paper", None, None, progress=False)
     assert res.flow_rows == [] and "no lidar ground truth" in format_tables(res)
     assert all(r.value is None for r in res.stage_rows if r.stage == "2 dynamic radar")
+
+
+def test_frames_without_radar_detections_run_and_report_missing_radar_metrics():
+    """A scan with radar truth but zero detections (e.g. every radar blind) must not crash any metric."""
+    import dataclasses
+
+    from dogflow.frame import RadarScan, RadarTruth
+    from scenarios.run_dogflow import run_frames
+    from sim.rig import minimal_rig
+    from sim.simulate import Simulator
+    from tests.library_scenes import library_scene
+
+    sim = Simulator(library_scene("highway_convoy"), minimal_rig().with_lidar_columns(0.2), seed=1)
+    frames = [sim.frame(k) for k in range(3)]
+    frames = [
+        dataclasses.replace(f, radar=RadarScan.empty(f.radar.ego_T_radar), radar_truth=RadarTruth.empty())
+        for f in frames
+    ]
+    result = run_frames(frames, "paper", progress=False)
+    rows = {(r.stage, r.metric, r.cls): r for r in result.stage_rows}
+    assert rows[("6 association", "accuracy", "object")].count == 0
+    assert rows[("2 dynamic radar", "precision", "all")].value is None
+    assert not any(np.asarray(o["pc_dynamic_mask"]).any() for o in result.outputs.values())

@@ -138,3 +138,25 @@ def test_radial_velocity_is_recovered_from_vrel():
         p, vr[:, None] * u, np.zeros(2, np.float32), np.zeros(2, np.uint8), tf, np.zeros(2, np.float32)
     )
     np.testing.assert_allclose(scan.radial_velocity_mps(), vr)
+
+
+def test_incomplete_or_wrapping_keys_are_refused_with_the_frame_named(tmp_path):
+    path = write_scene(tmp_path / "s.h5", [make_frame(0), make_frame(1)])
+    with h5py.File(path, "a") as f:
+        del f["0/sim_radar_velocity"]
+    with pytest.raises(
+        InputError, match=r"s\.h5:0: radar truth keys incomplete, missing \['sim_radar_velocity'\]"
+    ):
+        read_scene(path)
+    path = write_scene(tmp_path / "t.h5", [make_frame(0), make_frame(1)])
+    with h5py.File(path, "a") as f:
+        rid = f["0/radar_id"][:].astype(np.int64)
+        del f["0/radar_id"]
+        f["0/radar_id"] = rid + 300
+    with pytest.raises(InputError, match=r"t\.h5:0: `radar_id` holds 30\d; allowed: 0\.\.1"):
+        read_scene(path)
+    path = write_scene(tmp_path / "u.h5", [make_frame(0), make_frame(1)])
+    with h5py.File(path, "a") as f:
+        f["100000/lidar"][0, 0] = np.nan
+    with pytest.raises(InputError, match=r"u\.h5:100000: lidar\.points_m: holds NaN"):
+        read_scene(path)

@@ -131,3 +131,36 @@ def test_every_scenario_key_is_documented():
     tables = [s.SCENARIO, s.EGO, s.ROAD, s.ACTOR, s.WEATHER, s.SIMULATION, *s.STATIC_TABLES.values()]
     missing = sorted({key for table in tables for key in table.fields if f"`{key}`" not in doc})
     assert not missing, f"docs/scenarios.md lacks {missing}"
+
+
+def test_nested_radar_overrides_and_blind_sectors_from_a_scenario():
+    doc = {
+        **MINIMAL,
+        "radar": {"blind_sectors_deg": [[-10.0, 10.0]], "multipath": {"wall_probability": 0.0}},
+        "lidar": {"azimuth_fov_deg": [-90.0, 90.0]},
+    }
+    built = build(parse(doc))
+    assert built.config.radar.blind_sectors_deg == ((-10.0, 10.0),)
+    assert built.config.radar.multipath.wall_probability == 0.0
+    assert built.config.radar.multipath.ground_probability == 0.3  # untouched defaults stay
+    assert built.rig.lidars[0].spec.azimuth_fov_deg == (-90.0, 90.0)
+
+
+@pytest.mark.parametrize(
+    ("section", "table", "message"),
+    [
+        (
+            "radar",
+            {"multipath": {"wall_probability": "often"}},
+            r"radar\.multipath\.wall_probability: 'often'",
+        ),
+        ("radar", {"multipath": {"walls": 1.0}}, r"radar\.multipath\.walls: unknown key"),
+        ("radar", {"multipath": 3}, r"radar\.multipath: expected a table"),
+        ("radar", {"blind_sectors_deg": [["a", 1]]}, r"blind_sectors_deg: .* not a finite number"),
+        ("lidar", {"azimuth_fov_deg": ["a", "b"]}, r"lidar\.azimuth_fov_deg: .* not a finite number"),
+        ("lidar", {"azimuth_fov_deg": [1.0, 2.0, 3.0]}, r"lidar\.azimuth_fov_deg: .* not a list of 2 values"),
+    ],
+)
+def test_bad_sensor_overrides_fail_with_the_key_path(section, table, message):
+    with pytest.raises(InputError, match=message):
+        build(parse({**MINIMAL, section: table}))

@@ -77,3 +77,9 @@ def test_displacements_compose(yaw, vx, vy, omega, accel, t0, dt1, dt2) -> None:
     two_steps = m.displace(m.displace(p, t_a, t_b), t_b, t_c)
     np.testing.assert_allclose(two_steps, m.displace(p, t_a, t_c), atol=1e-9)
     np.testing.assert_allclose(m.to_body(m.to_world(p, t_b), t_b), p, atol=1e-9)
+
+
+def test_braking_from_standstill_stays_put():
+    m = RigidMotion((1.0, 2.0, 0.0), 0.3, (0.0, 0.0, 0.0), 0.0, -2.0)
+    np.testing.assert_allclose(m.center_m(np.array([0.0, 3.0])), [[1.0, 2.0, 0.0], [1.0, 2.0, 0.0]])
+    np.testing.assert_allclose(m.velocity_mps(np.array([3.0])), [[0.0, 0.0, 0.0]])
