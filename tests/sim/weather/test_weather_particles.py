@@ -109,16 +109,16 @@ def test_monte_carlo_clutter_count_matches_its_expectation(weather):
     assert got == pytest.approx(expected, abs=5 * math.sqrt(expected) + 2)
 
 
-@settings(max_examples=25, deadline=None)
-@given(st.floats(0.5, 150.0), st.floats(1.5, 2.0), st.integers(0, 2**31))
-def test_rain_clutter_count_grows_with_rain_rate_for_a_fixed_seed(rate, factor, seed):
-    """Common random numbers: the drops of the lower rate are all there at the higher rate, so only a drop
-    whose margin sits within the tiny extra attenuation (< 0.03 dB here) of the threshold can be lost, while
-    a rate 1.5-2 x higher brings ~70-140 % more detectable drops."""
+@settings(max_examples=10, deadline=None)
+@given(st.floats(10.0, 100.0), st.floats(2.0, 3.0), st.integers(0, 2**31))
+def test_rain_clutter_count_grows_with_rain_rate_in_the_monte_carlo(rate, factor, seed):
+    """The Monte Carlo itself, not only its expectation: over 200k beams a 2-3x higher rain rate gives more
+    clutter points. (A fixed seed does not make the draws of two rates an exact subset: the occluder draws and
+    the mean-field attenuation depend on the rate; with ~150+ points per run the growth is many sigma.)"""
     counts = [
-        len(detected_clutter(Weather(rain_rate_mmph=r), 20_000, seed=seed)[0]) for r in (rate, rate * factor)
+        len(detected_clutter(Weather(rain_rate_mmph=r), 200_000, seed=seed)[0]) for r in (rate, rate * factor)
     ]
-    assert counts[1] >= counts[0] - 1
+    assert counts[1] > counts[0]
 
 
 def test_rain_clutter_is_rare_near_range_and_dark():
