@@ -5,8 +5,8 @@
 Scene: the highway_convoy library scenario (motorway, truck convoy, cars, guardrails); rig: TruckScenes-like
 (6 lidars, 283k rays per frame). Two measurements of wall time, clear and weather interleaved frame by frame
 on the same frames, seed and ray caster (so both see the same machine load; medians over the frames):
-  frame   `Simulator.frame` (ray casting, returns, detection, ground truth of every point): median ms and
-          the ratio weather / clear. Weather that adds points (the fog shell) also adds their ground truth.
+  frame   `Simulator.lidar_frame` (ray casting, returns, detection, ground truth of every point): median ms,
+          and the ratio weather / clear. Weather that adds points (the fog shell) adds their ground truth too.
   model   the weather model alone: `apply_lidar_weather` vs the clear `hard_target_returns` on the same
           rays and hits of all lidars, as a fraction of the clear frame time ("adds").
 Target: the weather adds at most 50 % to a lidar frame. Prints; asserts nothing about time.
@@ -60,7 +60,7 @@ def main() -> None:
     rig = truckscenes_rig() if args.rig == "truckscenes" else minimal_rig()
     scene = build(load_scenario("highway_convoy")).scene
     clear = Simulator(scene, rig, 0, SimConfig(weather=CLEAR))
-    clear.frame(0)  # build the ray caster and warm caches
+    clear.lidar_frame(0)  # build the ray caster and warm caches
     rays = sum(len(sweep_rays(m, scene.ego, 0.0, clear.config.timing)) for m in rig.lidars)
     print(
         f"highway scene, rig {rig.name}: {len(rig.lidars)} lidars, {rays:,} rays/frame, {args.frames} frames"
@@ -75,15 +75,15 @@ def main() -> None:
             continue
         sim = Simulator(scene, rig, 0, SimConfig(weather=weather))
         sim.caster = clear.caster  # the same scene: share the built BVHs, time only the frame
-        sim.frame(0)  # build the weather tables once (cached per lidar and weather)
+        sim.lidar_frame(0)  # build the weather tables once (cached per lidar and weather)
         c_times, w_times, c_model, w_model, points, clutter = [], [], [], [], [], []
         for k in range(args.frames):
-            dt, _ = timed(clear.frame, k)
+            dt, _ = timed(clear.lidar_frame, k)
             c_times.append(dt)
-            dt, f = timed(sim.frame, k)
+            dt, (scan, truth) = timed(sim.lidar_frame, k)
             w_times.append(dt)
-            points.append(len(f.lidar))
-            clutter.append(int(np.count_nonzero(f.truth.clutter_kind)))
+            points.append(len(scan))
+            clutter.append(int(np.count_nonzero(truth.clutter_kind)))
             a, b = model_seconds(sim, weather, k)
             c_model.append(a)
             w_model.append(b)
