@@ -57,8 +57,14 @@ def test_stage_metrics_on_exact_truth(scene_pair):
     # exact Doppler: every real mover is found; ghosts/noise are flagged as the code says
     assert _row(rows, "2 dynamic radar", "recall", motion="dynamic").value == 1.0
     assert _row(rows, "2 dynamic radar", "recall", motion="dynamic").count == int(moving.sum())
+    # the ghosts mirror movers at 25-30 m/s: their line-of-sight speed is far above δ_dyn, so all are flagged
+    ghost_p = scene_pair.current.radar.points_m[rt.is_ghost]
+    ghost_radial = np.einsum(
+        "ij,ij->i", ghost_p / np.linalg.norm(ghost_p, axis=1)[:, None], rt.velocity_mps[rt.is_ghost]
+    )
+    assert (np.abs(ghost_radial) > 1.0).all()
     ghost_rate = _row(rows, "2 dynamic radar", "flagged dynamic", "ghost")
-    assert ghost_rate.count == 6 and ghost_rate.value == pytest.approx(est.radar_dynamic[rt.is_ghost].mean())
+    assert ghost_rate.count == 6 and ghost_rate.value == 1.0
     assert _row(rows, "2 dynamic radar", "flagged dynamic", "static real").value == 0.0
     assert _row(rows, "3 CCL", "purity", motion="dynamic").value == 1.0
     err = _row(rows, "4 velocity LSQ", "velocity error", motion="radial")
