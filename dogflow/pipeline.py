@@ -60,6 +60,7 @@ class FlowEstimate:
     noise_radar (N,) int64 associated dynamic radar point within the noise radius (-1 none);
     cluster_input, low (N,) bool; cluster_label (N,) int64 after reassignment; seed (N,) bool;
     cluster_dynamic (C,) bool; vote_counts (C, 2) [dynamic, total]; candidates (stage 11).
+    next_ground, next_ego_box (N_next,) bool: the next scan's ground and ego-box masks (stage 5).
     """
 
     config: DoGFlowConfig
@@ -84,6 +85,8 @@ class FlowEstimate:
     lidar_dynamic: Array
     point_velocity_mps: Array
     flow_m: Array
+    next_ground: Array
+    next_ego_box: Array
 
 
 def _check_pair(pair: FramePair) -> None:
@@ -96,8 +99,17 @@ def _check_pair(pair: FramePair) -> None:
         raise InputError(f"{where}: the current lidar scan is empty; DoGFlow needs lidar points")
 
 
-def estimate_flow(pair: FramePair, config: DoGFlowConfig, timer: StageTimer | None = None) -> FlowEstimate:
-    """Run DoGFlow on one frame pair. Pure: the same inputs give bit-identical outputs."""
+def estimate_flow(
+    pair: FramePair,
+    config: DoGFlowConfig,
+    timer: StageTimer | None = None,
+    current_ground: tuple[Array, Array] | None = None,
+) -> FlowEstimate:
+    """Run DoGFlow on one frame pair. Pure: the same inputs give bit-identical outputs.
+
+    current_ground: (ground, ego_box) of `pair.current` when already known, i.e. the previous pair's
+    `next_ground`, `next_ego_box` (a sequence runner saves one ground segmentation per pair).
+    """
     _check_pair(pair)
     t = timer if timer is not None else _untimed
     cur, nxt = pair.current, pair.next
@@ -129,7 +141,7 @@ def estimate_flow(pair: FramePair, config: DoGFlowConfig, timer: StageTimer | No
         )
         radar_velocity = _radar_point_velocity(radar_cluster, vel, config.ccl.drop_first_cluster)
     with t("5 ground removal"):
-        ground, ego_box = remove_ground(pts, config.ground)
+        ground, ego_box = current_ground if current_ground is not None else remove_ground(pts, config.ground)
         next_ground, next_ego = remove_ground(nxt.lidar.points_m, config.ground)
     with t("6 association"):
         candidate = ~ground & ~ego_box
@@ -222,6 +234,8 @@ def estimate_flow(pair: FramePair, config: DoGFlowConfig, timer: StageTimer | No
         lidar_dynamic,
         point_velocity,
         flow,
+        next_ground,
+        next_ego,
     )
 
 

@@ -91,10 +91,15 @@ def run_frames(
     has_truth = False
     pairs = range(len(frames) - 1)
     bar = _progress(pairs, progress)
+    known_ground: tuple[np.ndarray, np.ndarray] | None = None
     for i in bar:
         cur, nxt = frames[i], frames[i + 1]
         start = time.perf_counter()
-        est = estimate_flow(FramePair(cur, nxt), cfg, timer)
+        est = estimate_flow(FramePair(cur, nxt), cfg, timer, known_ground)
+        known_ground = (
+            est.next_ground,
+            est.next_ego_box,
+        )  # this pair's next frame is the next pair's current
         per_pair.append(time.perf_counter() - start)
         outputs[str(int(cur.timestamp_us))] = h5_outputs(est)
         if cur.truth is not None:

@@ -108,3 +108,18 @@ def test_turning_truck_needs_the_lever_arm():
     assert rigid.radar_dynamic[static].mean() < 0.01
     lever = estimate_flow(p, replace(paper(), radar=replace(paper().radar, compensation="ego_velocity")))
     assert lever.radar_dynamic[static].mean() > 0.5
+
+
+def test_a_known_ground_segmentation_is_reused_exactly(pair):
+    """The runner hands each pair's next-frame ground to the following pair: results must not change."""
+    from dogflow.stages.ground import remove_ground
+
+    cfg = paper()
+    plain = estimate_flow(pair, cfg)
+    ground = remove_ground(pair.current.lidar.points_m, cfg.ground)
+    reused = estimate_flow(pair, cfg, current_ground=ground)
+    np.testing.assert_array_equal(reused.flow_m, plain.flow_m)
+    np.testing.assert_array_equal(reused.ground, plain.ground)
+    next_ground, next_box = remove_ground(pair.next.lidar.points_m, cfg.ground)
+    np.testing.assert_array_equal(plain.next_ground, next_ground)
+    np.testing.assert_array_equal(plain.next_ego_box, next_box)
