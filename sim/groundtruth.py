@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from dogflow.frame import LidarTruth, ego_motion_flow, transform_points
+from sim.motion import PosesAt, time_groups
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -37,9 +38,14 @@ def object_motion(
         if motion is None:
             continue
         rows = np.flatnonzero(object_index == index)
-        p, t = world_m[rows], times_s[rows]
-        velocity[rows] = motion.point_velocity_mps(p, t)
-        displacement[rows] = motion.displace(p, t, t + dt_s) - p
+        p = world_m[rows]
+        times, g = time_groups(times_s[rows])  # the motion at each distinct firing time, not per point
+        now, later = PosesAt.of(motion, times), PosesAt.of(motion, times + dt_s)
+        displacement[rows] = later.to_world(now.to_body(p, g), g) - p
+        omega = motion.yaw_rate_at(times)[g]
+        r = p - np.take(now.centre, g, axis=0)
+        spin = np.column_stack([-omega * r[:, 1], omega * r[:, 0], np.zeros(len(r))])
+        velocity[rows] = np.take(motion.velocity_mps(times), g, axis=0) + spin
     return velocity, displacement
 
 

@@ -156,4 +156,43 @@ class RigidMotion:
         return self.to_world(self.to_body(points_m, t0_s), t1_s)
 
 
+def time_groups(t: Array) -> tuple[Array, Array]:
+    """Distinct times (G,) and each sample's group (N,); O(N) for sorted times (a lidar sweep)."""
+    if len(t) > 1 and bool(np.all(t[1:] >= t[:-1])):
+        change = t[1:] != t[:-1]
+        group = np.concatenate([[0], np.cumsum(change)])
+        return t[np.concatenate([[True], change])], group
+    times, group = np.unique(t, return_inverse=True)
+    return times, group
+
+
+@dataclass(frozen=True, eq=False)
+class PosesAt:
+    """A body's heading and centre at G distinct times; samples address them by group index (a sweep's
+    100k points share ~2k firing times, so the motion is evaluated 2k times, not 100k)."""
+
+    cos: Array  # (G,)
+    sin: Array  # (G,)
+    centre: Array  # (G, 3)
+
+    @staticmethod
+    def of(motion: RigidMotion, times: Array) -> PosesAt:
+        psi = motion.heading_rad(times)
+        return PosesAt(np.cos(psi), np.sin(psi), motion.center_m(times))
+
+    def rotate_to_body(self, v: Array, g: Array) -> Array:
+        c, s = self.cos[g], self.sin[g]
+        return np.column_stack([c * v[:, 0] + s * v[:, 1], c * v[:, 1] - s * v[:, 0], v[:, 2]])
+
+    def to_body(self, p: Array, g: Array) -> Array:
+        return self.rotate_to_body(p - np.take(self.centre, g, axis=0), g)
+
+    def rotate_to_world(self, v: Array, g: Array) -> Array:
+        c, s = self.cos[g], self.sin[g]
+        return np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]])
+
+    def to_world(self, p: Array, g: Array) -> Array:
+        return self.rotate_to_world(p, g) + np.take(self.centre, g, axis=0)
+
+
 STATIC = RigidMotion()

@@ -14,6 +14,7 @@ from dogflow.frame import ClutterKind, Frame, LidarScan, LidarTruth, RadarScan, 
 from sim.groundtruth import lidar_truth
 from sim.lidar import Timing, detect, hard_target_returns, sweep_rays
 from sim.materials import reflectivity_of
+from sim.motion import PosesAt, time_groups
 from sim.radar import RadarConfig, simulate_radars
 from sim.raycast import make_caster
 from sim.rig import Rig
@@ -107,9 +108,10 @@ class Simulator:
         world_true = o + returns.range_m[d][:, None] * u
         ego = self.scene.ego
         if self.config.timing == Timing.RAW:
-            stored = ego.to_body(world_meas, t)
+            times, group = time_groups(t)  # firing times repeat per column: evaluate the ego once per column
+            stored = PosesAt.of(ego, times).to_body(world_meas, group)
         else:
-            stored = ego.to_body(world_meas, np.full(len(t), frame_time_s))
+            stored = PosesAt.of(ego, np.array([frame_time_s])).to_body(world_meas, np.zeros(len(t), np.int64))
         return LidarSweep(
             stored, world_true, t, det.intensity, returns.object_index[d], returns.clutter_kind[d]
         )

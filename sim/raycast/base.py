@@ -22,7 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from dogflow.errors import InputError
-from sim.motion import RigidMotion
+from sim.motion import PosesAt, time_groups
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -95,44 +95,6 @@ def _check_rays(origins_m: Array, directions: Array, times_s: Array, max_range_m
         raise InputError("ray directions must be unit vectors")
 
 
-def _time_groups(t: Array) -> tuple[Array, Array]:
-    """Distinct ray times (G,) and each ray's group (N,); O(N) for sorted times (a lidar sweep)."""
-    if len(t) > 1 and bool(np.all(t[1:] >= t[:-1])):
-        change = t[1:] != t[:-1]
-        group = np.concatenate([[0], np.cumsum(change)])
-        return t[np.concatenate([[True], change])], group
-    times, group = np.unique(t, return_inverse=True)
-    return times, group
-
-
-@dataclass(frozen=True, eq=False)
-class _Poses:
-    """An actor's heading and centre at G distinct times; rays address them by group index."""
-
-    cos: Array  # (G,)
-    sin: Array  # (G,)
-    centre: Array  # (G, 3)
-
-    @staticmethod
-    def of(motion: RigidMotion, times: Array) -> _Poses:
-        psi = motion.heading_rad(times)
-        return _Poses(np.cos(psi), np.sin(psi), motion.center_m(times))
-
-    def rotate_to_body(self, v: Array, g: Array) -> Array:
-        c, s = self.cos[g], self.sin[g]
-        return np.column_stack([c * v[:, 0] + s * v[:, 1], c * v[:, 1] - s * v[:, 0], v[:, 2]])
-
-    def to_body(self, p: Array, g: Array) -> Array:
-        return self.rotate_to_body(p - np.take(self.centre, g, axis=0), g)
-
-    def rotate_to_world(self, v: Array, g: Array) -> Array:
-        c, s = self.cos[g], self.sin[g]
-        return np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]])
-
-    def to_world(self, p: Array, g: Array) -> Array:
-        return self.rotate_to_world(p, g) + np.take(self.centre, g, axis=0)
-
-
 class SceneCaster:
     """Backend-independent ray casting against a Scene (see the module docstring)."""
 
@@ -190,14 +152,14 @@ class SceneCaster:
 
     def _cast_actors(
         self, o: Array, d: Array, t: Array, best: Array, obj: Array, tri: Array
-    ) -> dict[int, tuple[_Poses, Array]]:
+    ) -> dict[int, tuple[PosesAt, Array]]:
         """Cast the rays that may reach each actor in its body frame; returns the actors' poses used."""
         # (3, N) copies: reductions and products along N are an order of magnitude faster than on (N, 3)
         o_t = np.ascontiguousarray(o.T)
         lo, hi = o_t.min(axis=1), o_t.max(axis=1)
         centre = 0.5 * (lo + hi)
         spread = 0.5 * float(np.linalg.norm(hi - lo))
-        times, group = _time_groups(t)
+        times, group = time_groups(t)
         t_lo, t_hi = float(times[0]), float(times[-1])
         t_mid, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
         reach = float(best.max())
@@ -214,7 +176,7 @@ class SceneCaster:
                 axes.append(axis)
                 bounds.append(bound)
                 keep.append(k)
-        poses: dict[int, tuple[_Poses, Array]] = {}
+        poses: dict[int, tuple[PosesAt, Array]] = {}
         if not keep:
             return poses
         axes_a = np.array(axes)
@@ -235,7 +197,7 @@ class SceneCaster:
                 continue
             motion = self.scene.objects[index].motion
             assert motion is not None
-            pose = _Poses.of(motion, times)
+            pose = PosesAt.of(motion, times)
             g = group[cand]
             # exact test against the bounding sphere where it is at each ray's own time
             body_centre, radius = self._spheres[k]
@@ -269,7 +231,7 @@ class SceneCaster:
         obj: Array,
         tri: Array,
         t_backend: Array,
-        poses: dict[int, tuple[_Poses, Array]],
+        poses: dict[int, tuple[PosesAt, Array]],
     ) -> RayHits:
         """Exact float64 distances and world normals from the hit triangles' planes (one gather for all)."""
         n = len(o)
