@@ -81,27 +81,22 @@ class Simulator:
         """Generator of frame k, sensor index (lidars 0.., radars 100..), and a stream per model."""
         return np.random.default_rng([self.seed, k, sensor, stream])
 
-    def lidar_sweep(
-        self,
-        index: int,
-        frame_time_s: float,
-        rng: np.random.Generator,
-        weather_rng: np.random.Generator | None = None,
-    ) -> LidarSweep:
-        """One sweep of lidar `index`; `rng` draws detection noise, `weather_rng` the weather's particles."""
+    def lidar_sweep(self, index: int, k: int) -> LidarSweep:
+        """The sweep of lidar `index` for frame k (detection noise: stream 0; weather particles: stream 1)."""
+        frame_time_s = self.frame_time_s(k)
         mounted = self.rig.lidars[index]
         spec = mounted.spec
         rays = sweep_rays(mounted, self.scene.ego, frame_time_s, self.config.timing)
         hits = self.caster.cast(rays.origins_m, rays.directions, rays.times_s, spec.max_range_m)
         reflectivity = reflectivity_of(self.scene.hit_material(hits.object_index, hits.triangle_index))
         weather = self.config.weather
-        if weather.is_clear:
+        if weather.is_clear:  # the clear path draws no weather numbers
             returns = hard_target_returns(spec, hits, reflectivity)
         else:
-            if weather_rng is None:
-                raise ValueError("lidar_sweep: weather other than clear needs a weather_rng")
-            returns = apply_lidar_weather(spec, weather, rays, hits, reflectivity, weather_rng)
-        det = detect(spec, returns, rng)
+            returns = apply_lidar_weather(
+                spec, weather, rays, hits, reflectivity, self.rng(k, index, stream=1)
+            )
+        det = detect(spec, returns, self.rng(k, index))
         d = det.detected
         o, u, t = rays.origins_m[d], rays.directions[d], rays.times_s[d]
         world_meas = o + det.range_m[:, None] * u
@@ -119,10 +114,7 @@ class Simulator:
     def lidar_frame(self, k: int) -> tuple[LidarScan, LidarTruth]:
         """All lidars of frame k fused in the ego frame, with exact ground truth."""
         t = self.frame_time_s(k)
-        sweeps = [
-            self.lidar_sweep(i, t, self.rng(k, i), self.rng(k, i, stream=1))
-            for i in range(len(self.rig.lidars))
-        ]
+        sweeps = [self.lidar_sweep(i, k) for i in range(len(self.rig.lidars))]
         lidar_id = np.concatenate([np.full(len(s.times_s), i, np.uint8) for i, s in enumerate(sweeps)])
         sweep = LidarSweep(
             *(np.concatenate([getattr(s, f) for s in sweeps]) for f in LidarSweep.__dataclass_fields__)
