@@ -9,6 +9,7 @@ last complete frame. Every key is documented in docs/h5-layout.md.
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
@@ -285,20 +286,31 @@ def write_scene(
 def add_datasets(path: str | os.PathLike[str], arrays: Mapping[str, Mapping[str, np.ndarray]]) -> None:
     """Add or replace datasets in existing frame groups: arrays[group_name][key] = value.
 
-    Works on a copy that replaces the original only when all writes succeeded.
+    Works on a temporary copy beside the file that replaces it only when every write succeeded.
     """
     src = Path(path)
-    tmp = src.with_name(src.name + ".partial")
-    with _open_for_read(src) as f_in, h5py.File(tmp, "w") as f_out:
-        for key, value in f_in.attrs.items():
-            f_out.attrs[key] = value
-        for name in f_in:
-            f_in.copy(f_in[name], f_out, name=name)
-        for name, datasets in arrays.items():
-            if name not in f_out:
-                raise InputError(f"{src}: no frame group {name!r} to add {sorted(datasets)} to")
-            for key, value in datasets.items():
-                if key in f_out[name]:
-                    del f_out[name][key]
-                f_out[name].create_dataset(key, data=value)
-    os.replace(tmp, src)
+    try:
+        fd, name = tempfile.mkstemp(dir=src.parent, prefix=f".{src.name}.", suffix=".adding")
+    except OSError as exc:
+        raise InputError(
+            f"{src}: cannot write results beside the file ({exc.strerror}); copy it somewhere writable"
+        ) from None
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        with _open_for_read(src) as f_in, h5py.File(tmp, "w") as f_out:
+            for key, value in f_in.attrs.items():
+                f_out.attrs[key] = value
+            for group in f_in:
+                f_in.copy(f_in[group], f_out, name=group)
+            for group, datasets in arrays.items():
+                if group not in f_out:
+                    raise InputError(f"{src}: no frame group {group!r} to add {sorted(datasets)} to")
+                for key, value in datasets.items():
+                    if key in f_out[group]:
+                        del f_out[group][key]
+                    f_out[group].create_dataset(key, data=value)
+        os.chmod(tmp, src.stat().st_mode & 0o777)  # keep the file's permissions (mkstemp makes 0600)
+        os.replace(tmp, src)
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -103,6 +103,7 @@ def test_add_datasets_writes_back_results(tmp_path):
         np.testing.assert_array_equal(f["0/dogflow"][:], np.ones((50, 3)))
     with pytest.raises(InputError, match="no frame group"):
         add_datasets(path, {"42": {"dogflow": np.ones((1, 3))}})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.h5"]  # no temporary copy left behind
 
 
 def test_bad_files_give_one_clear_error(tmp_path):
