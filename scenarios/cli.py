@@ -28,10 +28,11 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from scenarios.run_dogflow import format_tables, run_h5
+    from scenarios.run_dogflow import config_with, format_tables, run_h5
 
     source = Path(args.input)
     out = Path(args.out)
+    config = config_with(args.preset, args.set)  # checked before any simulation starts
     if source.suffix == ".h5":
         h5_path = source
     else:
@@ -43,7 +44,7 @@ def _run(args: argparse.Namespace) -> int:
         summary = simulate_to_h5(build(spec), out, progress=not args.quiet)
         print(summary.text())
         h5_path = summary.h5_path
-    result = run_h5(h5_path, args.preset, out, progress=not args.quiet)
+    result = run_h5(h5_path, args.preset, out, config=config, progress=not args.quiet)
     print(format_tables(result))
     print("wrote " + ", ".join(str(p) for p in result.written))
     return 0
@@ -51,7 +52,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace) -> int:
     """The main job on the embedded default scenario: simulate the motorway, run DoGFlow, report."""
-    args.input, args.preset, args.seed = DEMO_SCENARIO, "paper", None
+    args.input, args.preset, args.seed, args.set = DEMO_SCENARIO, "paper", None, []
     return _run(args)
 
 
@@ -92,6 +93,13 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--frames", type=int, help="override the scenario's frame count")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
+    r.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.FIELD=VALUE",
+        help="override a DoGFlow config field (TOML value), e.g. ground.ground_z_m=-0.4; repeatable",
+    )
     r.set_defaults(func=_run)
 
     d = sub.add_parser("demo", help=f"simulate the {DEMO_SCENARIO} library scenario and run DoGFlow on it")

@@ -16,7 +16,8 @@ import itertools
 import json
 import sys
 import time
-from collections.abc import Iterable
+import tomllib
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -134,6 +135,36 @@ def run_frames(
         add_datasets(h5_path, outputs)
         result.written.append(Path(h5_path))
     return result
+
+
+def config_with(preset_name: str, assignments: Sequence[str]) -> DoGFlowConfig:
+    """A preset with `section.field=value` overrides (TOML values: 0.5, true, "norm", [1, 2]).
+
+    Fields and types are checked like scenario overrides; e.g. `ground.ground_z_m=-0.4` for data whose ego
+    origin is not on the road (TruckScenes: the rear-axle centre).
+    """
+    from scenarios.build import apply_overrides
+
+    tree: dict[str, object] = {}
+    for item in assignments:
+        key, sep, text = item.partition("=")
+        try:
+            if not sep or not key.strip():
+                raise ValueError
+            value = tomllib.loads(f"v = {text}")["v"]
+        except (ValueError, tomllib.TOMLDecodeError):
+            raise InputError(
+                f'--set {item!r}: expected SECTION.FIELD=VALUE with a TOML value (numbers, true, "text")'
+            ) from None
+        node = tree
+        *parents, leaf = key.strip().split(".")
+        for part in parents:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise InputError(f"--set {item!r}: {part} is a value, not a section")
+            node = child
+        node[leaf] = value
+    return apply_overrides(preset(preset_name), tree, "dogflow", "--set")
 
 
 def run_h5(path: Path, preset_name: str = "paper", out_dir: Path | None = None, **kw: object) -> RunResult:

@@ -176,3 +176,27 @@ def test_figures_command_draws_the_radar_and_weather_pictures(tmp_path, monkeypa
         "weather_points_vs_range.png",
     ]
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+
+
+def test_dogflow_config_overrides_on_the_command_line():
+    from scenarios.run_dogflow import config_with
+
+    cfg = config_with("paper", ["radar.dynamic_threshold_mps=0.5", 'radar.dynamic_test="any_component"'])
+    assert cfg.radar.dynamic_threshold_mps == 0.5 and cfg.radar.dynamic_test == "any_component"
+    assert cfg.ccl == config_with("paper", []).ccl  # untouched sections stay the preset's
+    assert config_with("released", ["association.range_max_m=150"]).association.range_max_m == 150.0
+
+
+@pytest.mark.parametrize(
+    ("assignment", "message"),
+    [
+        ("radar.dynamic_threshold=0.5", "radar.dynamic_threshold: unknown key"),
+        ("radar.dynamic_threshold_mps=fast", "expected SECTION.FIELD=VALUE with a TOML value"),
+        ("radar.dynamic_threshold_mps=-1.0", "radar.dynamic_threshold_mps out of range"),
+        ("radar=1", "dogflow.radar: expected a table"),
+    ],
+)
+def test_bad_config_overrides_exit_2_before_simulating(tmp_path, assignment, message):
+    result = run_testbed("run", "highway_convoy", "--out", str(tmp_path), "--set", assignment)
+    assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
+    assert not any(tmp_path.iterdir())  # nothing simulated
