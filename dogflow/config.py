@@ -36,6 +36,9 @@ class RadarConfig:
     # line of sight from each detection's position at its radar's own scan time (`radar_dt`) [ours]; the
     # paper and the released code use the fused reference-frame position (no time-offset compensation)
     scan_time_geometry: bool = True
+    # with rigid compensation, the ego twist at each scan time interpolated between the previous and this
+    # pair's pose changes (exact for constant acceleration) [ours]; both sources use one pose change
+    twist_interpolation: bool = True
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -228,6 +231,7 @@ def released() -> DoGFlowConfig:
             dynamic_test="any_component",
             dynamic_threshold_mps=0.5,
             scan_time_geometry=False,
+            twist_interpolation=False,
         ),
         ccl=CCLConfig(velocity_feature="raw_vrel"),
         velocity=VelocityConfig(max_speed_mps=40.0),

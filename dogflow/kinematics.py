@@ -9,8 +9,9 @@ axes, constant over Δt.
 
 An accelerating ego has no constant twist: log(M⁻¹) / Δt is then its mean over the pair, the velocity at
 about t + Δt/2. A radar scanning at t + δ (|δ| <= 25 ms) moves with a·(δ − Δt/2) more than that — 0.075 m/s
-at 1.5 m/s² braking, above the paper's δ_dyn = 0.05 m/s. That residual is a limit of compensating from the
-pose change, which the paper and the released code share; the testbed shows it, it does not hide it.
+at 1.5 m/s² braking, above the paper's δ_dyn = 0.05 m/s: a limit of compensating from one pose change,
+which the paper and the released code share. Stage 1 removes it by interpolating between the previous and
+this pair's twists (`RadarConfig.twist_interpolation`).
 """
 
 from __future__ import annotations

@@ -104,11 +104,13 @@ def estimate_flow(
     config: DoGFlowConfig,
     timer: StageTimer | None = None,
     current_ground: tuple[Array, Array] | None = None,
+    previous: tuple[Array, float] | None = None,
 ) -> FlowEstimate:
     """Run DoGFlow on one frame pair. Pure: the same inputs give bit-identical outputs.
 
     current_ground: (ground, ego_box) of `pair.current` when already known, i.e. the previous pair's
     `next_ground`, `next_ego_box` (a sequence runner saves one ground segmentation per pair).
+    previous: (ego_motion, dt_s) of the pair before, for the ego twist at each radar's scan time.
     """
     _check_pair(pair)
     t = timer if timer is not None else _untimed
@@ -129,6 +131,7 @@ def estimate_flow(
             dt,
             config.radar,
             radar.time_offset_s.astype(np.float64),
+            previous,
         )
     with t("2 dynamic radar"):
         radar_dynamic = classify_dynamic(comp, config.radar)

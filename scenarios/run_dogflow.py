@@ -92,15 +92,16 @@ def run_frames(
     has_truth = False
     pairs = range(len(frames) - 1)
     bar = _progress(pairs, progress)
+    # carried from pair to pair: this pair's next frame is the next pair's current
     known_ground: tuple[np.ndarray, np.ndarray] | None = None
+    previous: tuple[np.ndarray, float] | None = None
     for i in bar:
         cur, nxt = frames[i], frames[i + 1]
         start = time.perf_counter()
-        est = estimate_flow(FramePair(cur, nxt), cfg, timer, known_ground)
-        known_ground = (
-            est.next_ground,
-            est.next_ego_box,
-        )  # this pair's next frame is the next pair's current
+        pair = FramePair(cur, nxt)
+        est = estimate_flow(pair, cfg, timer, known_ground, previous)
+        known_ground = (est.next_ground, est.next_ego_box)
+        previous = (est.ego_motion, pair.dt_s)
         per_pair.append(time.perf_counter() - start)
         outputs[str(int(cur.timestamp_us))] = h5_outputs(est)
         if cur.truth is not None:

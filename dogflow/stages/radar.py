@@ -10,7 +10,7 @@ from scipy.sparse.csgraph import connected_components
 
 from dogflow.config import CCLConfig, RadarConfig
 from dogflow.frame import transform_points
-from dogflow.kinematics import ego_motion_over, sensor_velocities
+from dogflow.kinematics import ego_motion_over, ego_twist, sensor_velocities
 from dogflow.neighbours import Backend, pairs_within
 
 Array = np.ndarray
@@ -48,6 +48,7 @@ def compensate_doppler(
     dt_s: float,
     config: RadarConfig,
     time_offset_s: Array | None = None,
+    previous: tuple[Array, float] | None = None,
 ) -> CompensatedRadar:
     """Stage 1. points_m (M, 3) ego frame; vrel_mps (M, 3) v_r u in each radar's frame; radar_id (M,) uint8;
     ego_T_radar (R, 4, 4); ego_motion (4, 4) = inv(pose_next) @ pose_current; dt_s > 0; time_offset_s (M,)
@@ -58,6 +59,12 @@ def compensate_doppler(
     the ego frame at its scan time (exact for the pair's constant twist). Without it (the released code, and
     the paper's formula), a 25 ms offset at 22 m/s shifts a guardrail point 3 m away by 0.55 m and leaves
     metres per second of residual Doppler on the static world.
+
+    previous: (ego_motion, dt_s) of the pair before. The pose change gives the mean twist over a pair, the
+    velocity at its middle; with `config.twist_interpolation` (rigid compensation) the twist at each scan
+    time is interpolated between the previous pair's middle (t - dt/2) and this pair's (t + dt/2), exact
+    for constant acceleration, so a braking or accelerating ego leaves no residual. Without a previous pair
+    (the first frame) the pair's own mean twist is used.
     """
     rid = radar_id.astype(np.int64)
     rot = ego_T_radar[:, :3, :3]  # ego_R_radar
@@ -75,8 +82,19 @@ def compensate_doppler(
     los_radar = p_radar / np.maximum(norm, 1e-9)
     los_ego = np.einsum("mij,mj->mi", rot[rid], los_radar)
     v_meas = np.einsum("mi,mi->m", vrel_mps, los_radar)
-    v_sensor_per_radar = sensor_velocities(ego_motion, dt_s, origin, config.compensation)
-    v_sensor = v_sensor_per_radar[rid] if len(rid) else np.zeros((0, 3))
+    if config.twist_interpolation and config.compensation == "rigid" and previous is not None and len(rid):
+        v_next, w_next = ego_twist(ego_motion, dt_s)
+        v_prev, w_prev = ego_twist(previous[0], previous[1])
+        offset = np.zeros(len(rid)) if time_offset_s is None else np.asarray(time_offset_s, np.float64)
+        # fraction of the way from the previous pair's middle (t - dt_prev/2) to this pair's (t + dt/2)
+        span = 0.5 * (previous[1] + dt_s)
+        s = ((offset + 0.5 * previous[1]) / span)[:, None]
+        v = v_prev + (v_next - v_prev) * s
+        w = w_prev + (w_next - w_prev) * s
+        v_sensor = v + np.cross(w, origin[rid])
+    else:
+        v_sensor_per_radar = sensor_velocities(ego_motion, dt_s, origin, config.compensation)
+        v_sensor = v_sensor_per_radar[rid] if len(rid) else np.zeros((0, 3))
     v_comp = v_meas + np.einsum("mi,mi->m", los_ego, v_sensor)
     return CompensatedRadar(los_radar, los_ego, v_meas, v_sensor, v_comp)
 

@@ -111,3 +111,34 @@ def _hat(v, w):
     m[:3, :3] = [[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]
     m[:3, 3] = v
     return m
+
+
+def test_twist_interpolation_removes_the_braking_residual():
+    """Straight braking ego x(t) = v0 t + a t^2 / 2. A pose change gives the velocity at its middle; a radar
+    scanning 25 ms after the frame sees v(t + 0.025). Interpolating between the previous and this pair's
+    pose changes recovers it; this pair's mean twist alone is a (0.05 - 0.025) = 0.0375 m/s off."""
+    v0, a, dt, t, delta = 20.0, -1.5, 0.1, 1.0, 0.025
+
+    def x(time):
+        return v0 * time + 0.5 * a * time**2
+
+    def shift(dx):
+        m = np.eye(4)
+        m[0, 3] = -dx  # ego coordinates at the earlier time -> at the later time
+        return m
+
+    tfs = _rig()[1:]  # the left-looking radar at (3, 1.3, 0.8)
+    rng = np.random.default_rng(5)
+    pts_scan = rng.uniform([-20, 3, 0], [25, 25, 2], (60, 3))
+    rid = np.zeros(60, np.uint8)
+    v_sensor = np.array([v0 + a * (t + delta), 0.0, 0.0])
+    vrel = _measure(pts_scan, np.zeros((60, 3)), rid, tfs, v_sensor, np.zeros(3))
+    pts_ref = pts_scan + np.array([x(t + delta) - x(t), 0.0, 0.0])
+    offsets = np.full(60, delta)
+    motion, previous = shift(x(t + dt) - x(t)), (shift(x(t) - x(t - dt)), dt)
+    cfg = RadarConfig()
+    fixed = compensate_doppler(pts_ref, vrel, rid, tfs, motion, dt, cfg, offsets, previous)
+    assert np.abs(fixed.v_comp_mps).max() < 0.01
+    mean_only = compensate_doppler(pts_ref, vrel, rid, tfs, motion, dt, cfg, offsets)
+    u_x = mean_only.los_ego[:, 0]
+    np.testing.assert_allclose(mean_only.v_comp_mps, u_x * a * (0.5 * dt - delta), atol=0.01)
