@@ -77,10 +77,13 @@ def lidar_truth(
     """
     velocity, displacement = object_motion(scene, object_index, world_true_m, times_s, dt_s)
     ego_motion = np.linalg.inv(next_pose) @ pose
-    residual = transform_points(_inverse_rotation(next_pose), displacement)
-    flow = ego_motion_flow(stored_m, ego_motion) + residual
+    flow = ego_motion_flow(stored_m, ego_motion)
     hit = object_index >= 0
     safe = np.where(hit, object_index, 0)
+    # only points on actors move: rotate their displacement and velocity into ego axes, the rest stay zero
+    moving = np.flatnonzero(hit & ~scene.is_static[safe])
+    flow[moving] += transform_points(_inverse_rotation(next_pose), displacement[moving])
+    velocity[moving] = transform_points(_inverse_rotation(pose), velocity[moving])
     is_clutter = clutter_kind != 0
     return LidarTruth(
         flow_m=flow.astype(np.float32),
@@ -88,6 +91,6 @@ def lidar_truth(
         category=np.where(hit, scene.categories[safe], 0).astype(np.uint8),
         instance_id=np.where(hit, scene.instance_ids[safe], 0).astype(np.int32),
         is_ground=hit & scene.is_ground[safe],
-        velocity_mps=transform_points(_inverse_rotation(pose), velocity).astype(np.float32),
+        velocity_mps=velocity.astype(np.float32),
         clutter_kind=clutter_kind.astype(np.uint8),
     )

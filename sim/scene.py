@@ -77,6 +77,11 @@ class Scene:
         return np.array([o.category for o in self.objects], dtype=np.uint8)
 
     @property
+    def is_static(self) -> Array:
+        """(K,) bool: object does not move."""
+        return np.array([o.is_static for o in self.objects], dtype=bool)
+
+    @property
     def is_ground(self) -> Array:
         """(K,) bool: object is drivable ground."""
         return np.array([o.asset.is_ground for o in self.objects], dtype=bool)
