@@ -12,6 +12,7 @@ import numpy as np
 from dogflow.config import DoGFlowConfig
 from dogflow.errors import InputError
 from dogflow.frame import FramePair
+from dogflow.neighbours import Backend
 from dogflow.stages.association import adaptive_radius, associate
 from dogflow.stages.ground import remove_ground
 from dogflow.stages.lidar_clustering import cluster_lidar, nearest_input, reassign_low, split_intensity
@@ -253,14 +254,14 @@ def _radar_point_velocity(radar_cluster: Array, vel: ClusterVelocities, drop_fir
 
 
 def _associate_subset(
-    points_m: Array, query: Array, radius_m: Array, radar_points_m: Array, targets: Array, backend: str
+    points_m: Array, query: Array, radius_m: Array, radar_points_m: Array, targets: Array, backend: Backend
 ) -> Array:
     """(N,) int64 index into the radar scan of each query point's nearest target radar point (-1 none)."""
     out = np.full(len(points_m), -1, np.int64)
     q = np.flatnonzero(query)
     if len(q) == 0 or len(targets) == 0:
         return out
-    j, _ = associate(points_m[q], radius_m[q], radar_points_m[targets], backend)  # type: ignore[arg-type]
+    j, _ = associate(points_m[q], radius_m[q], radar_points_m[targets], backend)
     out[q] = np.where(j >= 0, targets[np.maximum(j, 0)], -1)
     return out
 

@@ -168,11 +168,18 @@ def config_with(preset_name: str, assignments: Sequence[str]) -> DoGFlowConfig:
     return apply_overrides(preset(preset_name), tree, "dogflow", "--set")
 
 
-def run_h5(path: Path, preset_name: str = "paper", out_dir: Path | None = None, **kw: object) -> RunResult:
+def run_h5(
+    path: Path,
+    preset_name: str = "paper",
+    out_dir: Path | None = None,
+    *,
+    config: DoGFlowConfig | None = None,
+    progress: bool = True,
+) -> RunResult:
     """Read an OpenSceneFlow-layout scene file, run, and write the estimates back into it."""
     from dogflow.h5io import read_scene
 
-    return run_frames(read_scene(path), preset_name, out_dir, Path(path), **kw)  # type: ignore[arg-type]
+    return run_frames(read_scene(path), preset_name, out_dir, Path(path), config=config, progress=progress)
 
 
 def _progress(items: range, enabled: bool) -> Iterable[int]:

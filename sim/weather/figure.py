@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -86,15 +87,15 @@ def _label(frame: WeatherFrame) -> str:
     return f"{frame.name}" + (f" ({', '.join(parts)})" if parts else "")
 
 
-def _scatter(ax: object, fr: WeatherFrame, hard_size: float, clutter_size: float) -> list[str]:
+def _scatter(ax: Any, fr: WeatherFrame, hard_size: float, clutter_size: float) -> list[str]:
     p = fr.points_m
     hard = fr.clutter_kind == 0
-    ax.scatter(p[hard, 0], p[hard, 1], s=hard_size, c="0.45", linewidths=0, rasterized=True)  # type: ignore[attr-defined]
+    ax.scatter(p[hard, 0], p[hard, 1], s=hard_size, c="0.45", linewidths=0, rasterized=True)
     counts = [f"{int(hard.sum())} hard points"]
     for kind, colour in KIND_COLOURS.items():
         sel = fr.clutter_kind == kind
         if sel.any():
-            ax.scatter(p[sel, 0], p[sel, 1], s=clutter_size, c=colour, linewidths=0, rasterized=True)  # type: ignore[attr-defined]
+            ax.scatter(p[sel, 0], p[sel, 1], s=clutter_size, c=colour, linewidths=0, rasterized=True)
             counts.append(f"{kind.name.lower()} clutter {int(sel.sum())}")
     return counts
 
