@@ -6,7 +6,7 @@ Radar equation [RADEQ] (sim.radar.config): the mean SNR of a scatterer of RCS si
 (`RadarConfig.snr_per_m2_at_1m`), with a two-way antenna pattern loss quadratic in angle, the IF high-pass
 filter of FMCW receivers (beat frequency proportional to range; an order-n filter with |H|^2 = x^2n/(1+x^2n),
 x = R / R_corner, flattens the R^-4 law below the corner and keeps near-range road clutter from saturating
-the detection list) and the two-way rain loss of ITU-R P.838-3 (sim.radar.rain) over the echo's path.
+the detection list) and the two-way rain loss of ITU-R P.838-3 (sim.weather.radar) over the echo's path.
 
 Detection of a resolution cell [CFAR]: the cell's mean SNR s is the sum over the scatterers in it
 (incoherent sum: random relative phases); its target power fluctuates per scan (Swerling case 0: steady;
@@ -34,7 +34,7 @@ import numpy as np
 from sim.materials import RadarClass
 from sim.radar.config import RadarConfig
 from sim.radar.measurement import elevation_limit_rad, in_blind_sector
-from sim.radar.rain import path_loss_db
+from sim.weather import radar_path_attenuation_db
 
 Array = np.ndarray
 
@@ -131,7 +131,7 @@ def mean_snr(
         gain = pattern_gain
     snr = config.snr_per_m2_at_1m * rcs_m2 * gain * highpass_gain(config, r) / (r * r) ** 2
     if rain_rate_mmph > 0:
-        snr = snr * 10.0 ** (-0.1 * path_loss_db(path_length_m, rain_rate_mmph))
+        snr = snr * 10.0 ** (-0.1 * radar_path_attenuation_db(rain_rate_mmph, path_length_m))
     return snr
 
 

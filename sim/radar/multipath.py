@@ -43,9 +43,9 @@ from sim.materials import RadarClass
 from sim.radar.config import MultipathConfig, RadarConfig
 from sim.radar.detection import antenna_gain, mean_snr
 from sim.radar.measurement import geometry_of
-from sim.radar.rain import path_loss_db
 from sim.radar.scatterers import Fan, Scatterers, SensorState, SurfaceReturns, empty_scatterers
 from sim.scene import ReflectorPlane
+from sim.weather import radar_path_attenuation_db
 
 Array = np.ndarray
 
@@ -242,12 +242,12 @@ def _along_ray(
     if extra_m is None:
         apparent = 2.0 * r
         v_r = 2.0 * ret.radial_velocity_mps[rows]
-        loss_db = mp.double_bounce_loss_db + path_loss_db(2.0 * r, rain)
+        loss_db = mp.double_bounce_loss_db + radar_path_attenuation_db(rain, 2.0 * r)
         origin = RadarOrigin.GHOST_DOUBLE_BOUNCE
     else:
         apparent = r + extra_m
         v_r = ret.radial_velocity_mps[rows]
-        loss_db = mp.underbody_loss_db + path_loss_db(2.0 * extra_m, rain)
+        loss_db = mp.underbody_loss_db + radar_path_attenuation_db(rain, 2.0 * extra_m)
         origin = RadarOrigin.GHOST_UNDERBODY
     snr = ret.snr[rows] * 10.0 ** (-np.asarray(loss_db) / 10.0)
     position = state.position_m + apparent[:, None] * u

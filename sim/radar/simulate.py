@@ -39,7 +39,6 @@ from sim.radar.config import RadarConfig
 from sim.radar.detection import detect_cells, false_alarms, reported_rcs_dbsm
 from sim.radar.measurement import alias, directions_of, geometry_of, in_coverage, measure
 from sim.radar.multipath import Planes, ghosts, interference, planes_of
-from sim.radar.rain import specific_attenuation_db_per_km
 from sim.radar.scatterers import (
     Fan,
     Kinematics,
@@ -56,6 +55,7 @@ from sim.radar.scatterers import (
 from sim.raycast.base import RayCaster, RayHits
 from sim.rig import MountedRadar, Rig
 from sim.scene import Scene
+from sim.weather import radar_specific_attenuation_db_per_km
 
 Array = np.ndarray
 
@@ -224,7 +224,7 @@ def scan_radar(
     rain_rate_mmph: float = 0.0,
 ) -> RadarDetections:
     """One scan of one radar at `scan_time_s`, detections in the radar's own frame (RadarDetections)."""
-    specific_attenuation_db_per_km(rain_rate_mmph)  # validates the rain rate
+    radar_specific_attenuation_db_per_km(rain_rate_mmph)  # validates the rain rate
     state = sensor_state(scene.ego, radar, scan_time_s)
     fan = fan_of(config)
     origins, directions, max_range = fan_rays(fan, state)
@@ -287,7 +287,7 @@ def rig_scans(
     rain_rate_mmph: float = 0.0,
 ) -> list[RadarDetections]:
     """Each radar's scan closest to the frame time, in its own frame; one ray-cast for all radars."""
-    specific_attenuation_db_per_km(rain_rate_mmph)  # validates the rain rate
+    radar_specific_attenuation_db_per_km(rain_rate_mmph)  # validates the rain rate
     configs = _configs(config, len(rig.radars))
     if not rig.radars:
         return []

@@ -15,6 +15,7 @@ from sim.weather.conditions import CLEAR, WEATHER_PRESETS, Weather, weather_pres
 from sim.weather.extinction import Extinction, extinction, two_way_transmission
 from sim.weather.model import WeatherModel
 from sim.weather.radar import (
+    radar_path_attenuation_db,
     radar_specific_attenuation_db_per_km,
     radar_two_way_attenuation_db,
     radar_two_way_transmission,
@@ -29,6 +30,7 @@ __all__ = [
     "WeatherModel",
     "apply_lidar_weather",
     "extinction",
+    "radar_path_attenuation_db",
     "radar_specific_attenuation_db_per_km",
     "radar_two_way_attenuation_db",
     "radar_two_way_transmission",

@@ -32,12 +32,20 @@ def radar_specific_attenuation_db_per_km(rain_rate_mmph: float, model: WeatherMo
     return model.radar_k * rain_rate_mmph**model.radar_alpha if rain_rate_mmph > 0 else 0.0
 
 
+def radar_path_attenuation_db(
+    rain_rate_mmph: float, path_length_m: float | Array, model: WeatherModel = DEFAULT_MODEL
+) -> Array:
+    """(N,) rain loss (dB, >= 0) of echoes whose whole path through rain is `path_length_m` (N,) (m):
+    gamma L / 1000; L = 2 R for a direct return, longer for multipath ghosts."""
+    gamma = radar_specific_attenuation_db_per_km(rain_rate_mmph, model)
+    return gamma * np.asarray(path_length_m, dtype=np.float64) / 1e3
+
+
 def radar_two_way_attenuation_db(
     rain_rate_mmph: float, range_m: float | Array, model: WeatherModel = DEFAULT_MODEL
 ) -> Array:
     """(N,) two-way rain loss (dB, >= 0) of echoes from one-way ranges (N,) (m): 2 gamma R / 1000."""
-    gamma = radar_specific_attenuation_db_per_km(rain_rate_mmph, model)
-    return 2.0 * gamma * np.asarray(range_m, dtype=np.float64) / 1e3
+    return radar_path_attenuation_db(rain_rate_mmph, 2.0 * np.asarray(range_m, dtype=np.float64), model)
 
 
 def radar_two_way_transmission(

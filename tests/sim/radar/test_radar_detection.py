@@ -16,7 +16,7 @@ from sim.radar.detection import (
     patch_rcs_m2,
     reported_rcs_dbsm,
 )
-from sim.radar.rain import two_way_loss_db
+from sim.weather import radar_two_way_attenuation_db
 
 CFG = RadarConfig(false_alarm_probability=1e-2)
 
@@ -110,6 +110,6 @@ def test_rain_costs_two_way_p838_attenuation():
     clear = mean_snr(CFG, np.ones(2), r, np.zeros(2), np.zeros(2), 2 * r, 0.0)
     rain = mean_snr(CFG, np.ones(2), r, np.zeros(2), np.zeros(2), 2 * r, 10.0)
     loss = 10 * np.log10(clear / rain)
-    np.testing.assert_allclose(loss, two_way_loss_db(r, 10.0))
+    np.testing.assert_allclose(loss, radar_two_way_attenuation_db(10.0, r))
     assert loss[1] == pytest.approx(2 * 1.132 * 10**0.718 * 0.3, rel=1e-9)  # 3.5 dB over 300 m at 10 mm/h
     assert loss[1] == pytest.approx(3.5, abs=0.1)
