@@ -12,7 +12,7 @@ import numpy as np
 
 from dogflow.categories import category_index
 from dogflow.errors import InputError
-from scenarios.spec import ScenarioSpec
+from scenarios.spec import WEATHER_RATES, ScenarioSpec
 from sim import assets
 from sim.lidar import Timing
 from sim.motion import RigidMotion
@@ -177,17 +177,10 @@ def _rig(spec: ScenarioSpec) -> Rig:
 
 
 def _weather(spec: ScenarioSpec) -> Weather:
-    w = dict(spec.weather)
-    preset = w.pop("preset")
-    try:
-        base = weather_preset(preset) if preset else Weather()
-        given = {k: v for k, v in w.items() if v != WEATHER_DEFAULTS[k]}
-        return dataclasses.replace(base, **given)
-    except InputError as exc:
-        raise InputError(f"{spec.source}: weather: {exc}") from None
-
-
-WEATHER_DEFAULTS = {"fog_visibility_m": math.inf, "rain_rate_mmph": 0.0, "snowfall_rate_mmph": 0.0}
+    """The Weather of a validated spec (its rates are already resolved against the preset)."""
+    w = spec.weather
+    base = weather_preset(w["preset"]) if w["preset"] else Weather()
+    return dataclasses.replace(base, **{k: w[k] for k in WEATHER_RATES})
 
 
 def build(spec: ScenarioSpec) -> BuiltScenario:

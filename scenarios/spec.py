@@ -15,6 +15,7 @@ Sections (every key documented in docs/scenarios.md):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -101,14 +102,30 @@ ACTOR = Table(
         "material": Field("str", "car_paint", choices=MATERIALS),
     }
 )
-WEATHER = Table(
+WEATHER_RATES = ("fog_visibility_m", "rain_rate_mmph", "snowfall_rate_mmph")
+WEATHER = Table(  # rates default to None = "as the preset (or clear) says"; resolved in `_resolve_weather`
     {
         "preset": Field("str", ""),
-        "fog_visibility_m": Field("float", math.inf, lo=10, hi=math.inf, doc="meteorological optical range"),
-        "rain_rate_mmph": Field("float", 0.0, lo=0.0, hi=300.0),
-        "snowfall_rate_mmph": Field("float", 0.0, lo=0.0, hi=10.0, doc="water equivalent"),
+        "fog_visibility_m": Field("float", None, lo=10, hi=math.inf, doc="meteorological optical range"),
+        "rain_rate_mmph": Field("float", None, lo=0.0, hi=300.0),
+        "snowfall_rate_mmph": Field("float", None, lo=0.0, hi=10.0, doc="water equivalent"),
     }
 )
+
+
+def _resolve_weather(weather: dict[str, Any], source: str) -> dict[str, Any]:
+    """The preset's physical values, with the keys the file gives replacing them (an explicit 0 included)."""
+    from sim.weather import Weather, weather_preset
+
+    try:
+        base = weather_preset(weather["preset"]) if weather["preset"] else Weather()
+        given = {k: weather[k] for k in WEATHER_RATES if weather[k] is not None}
+        effective = dataclasses.replace(base, **given)
+    except InputError as exc:
+        raise InputError(f"{source}: weather: {exc}") from None
+    return {"preset": weather["preset"], **{k: float(getattr(effective, k)) for k in WEATHER_RATES}}
+
+
 SIMULATION = Table(
     {
         "timing": Field("str", "raw", choices=TIMINGS),
@@ -209,7 +226,7 @@ def parse_scenario(data: dict[str, Any], source: str, base_dir: str = ".") -> Sc
             path = Path(base_dir) / actor["mesh"]
             if not path.is_file():
                 raise InputError(f"{source}: actor[{i}].mesh: file {path} does not exist")
-    weather = WEATHER.validate(data.get("weather", {}), "weather", source)
+    weather = _resolve_weather(WEATHER.validate(data.get("weather", {}), "weather", source), source)
     _check_generic_overrides(data.get("lidar", {}), "lidar", source)
     _check_generic_overrides(data.get("radar", {}), "radar", source)
     return ScenarioSpec(

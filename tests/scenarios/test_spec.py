@@ -164,3 +164,17 @@ def test_nested_radar_overrides_and_blind_sectors_from_a_scenario():
 def test_bad_sensor_overrides_fail_with_the_key_path(section, table, message):
     with pytest.raises(InputError, match=message):
         build(parse({**MINIMAL, section: table}))
+
+
+def test_weather_keys_override_the_preset_even_with_zero():
+    rainy_but_dry = build(parse({**MINIMAL, "weather": {"preset": "heavy_rain", "rain_rate_mmph": 0.0}}))
+    assert rainy_but_dry.config.weather.rain_rate_mmph == 0.0
+    foggy_rain = parse({**MINIMAL, "weather": {"preset": "dense_fog", "rain_rate_mmph": 5.0}})
+    assert foggy_rain.weather == {
+        "preset": "dense_fog",
+        "fog_visibility_m": 50.0,
+        "rain_rate_mmph": 5.0,
+        "snowfall_rate_mmph": 0.0,
+    }  # the resolved scenario records the physical values
+    with pytest.raises(InputError, match=r"t\.toml: weather: weather preset 'drizzle' unknown"):
+        parse({**MINIMAL, "weather": {"preset": "drizzle"}})
