@@ -124,6 +124,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"testbed: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an output folder that is a file, a full disk, no permission, ...
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"testbed: error: cannot read or write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(
             "testbed: interrupted; partial output kept for resuming (rerun the same command)", file=sys.stderr

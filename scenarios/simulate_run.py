@@ -12,6 +12,7 @@ import numpy as np
 from tqdm import tqdm
 
 import dogflow
+from dogflow.frame import RadarOrigin
 from dogflow.h5io import SceneWriter, frame_names
 from scenarios import toml_write
 from scenarios.build import BuiltScenario
@@ -94,7 +95,7 @@ def _summarise(
             points += len(lidar)
             radar += len(g["radar"])
             if "sim_radar_origin" in g:
-                ghosts += int((np.asarray(g["sim_radar_origin"]) >= 3).sum())
+                ghosts += int((np.asarray(g["sim_radar_origin"]) >= RadarOrigin.GHOST_GROUND).sum())
             if "sim_clutter_kind" in g:
                 clutter += int((np.asarray(g["sim_clutter_kind"]) > 0).sum())
             motion = np.asarray(g["ego_motion"])

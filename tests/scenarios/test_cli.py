@@ -200,3 +200,14 @@ def test_bad_config_overrides_exit_2_before_simulating(tmp_path, assignment, mes
     result = run_testbed("run", "highway_convoy", "--out", str(tmp_path), "--set", assignment)
     assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
     assert not any(tmp_path.iterdir())  # nothing simulated
+
+
+def test_an_output_folder_that_is_a_file_exits_2(tiny, tmp_path):
+    blocker = tmp_path / "taken"
+    blocker.write_text("")
+    result = run_testbed("simulate", str(tiny), "--out", str(blocker), "--quiet")
+    assert (
+        result.returncode == 2
+        and "cannot read or write" in result.stderr
+        and "Traceback" not in result.stderr
+    )
