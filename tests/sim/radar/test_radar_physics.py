@@ -1,5 +1,7 @@
 """End-to-end physics oracles of one scan: Doppler, yaw-rate lever arm, ghosts, aliasing, blind sectors."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -110,14 +112,7 @@ def test_specular_point_must_lie_on_the_bounded_reflector():
 
 
 def test_wall_ghost_sits_at_the_mirror_image_with_the_mirrored_doppler():
-    mp = MultipathConfig.off().__class__(
-        ground_probability=0.0,
-        wall_probability=1.0,
-        wall_loss_db=0.0,
-        double_bounce_probability=0.0,
-        underbody_probability=0.0,
-        interference_probability=0.0,
-    )
+    mp = replace(MultipathConfig.off(), wall_probability=1.0, wall_loss_db=0.0)
     cfg = oracle(multipath=mp, peak_search=False)
     v = np.array([10.0, 2.0, 0.0])
     target = actor(box((1.0, 1.0, 1.0), centre=(0.0, 0.0, 0.5)), 1, (25.0, 0.0, 0.0), tuple(v))
@@ -139,14 +134,7 @@ def test_wall_ghost_sits_at_the_mirror_image_with_the_mirrored_doppler():
 
 
 def test_ground_ghost_lies_below_the_road():
-    mp = MultipathConfig(
-        ground_probability=1.0,
-        ground_loss_db=0.0,
-        wall_probability=0.0,
-        double_bounce_probability=0.0,
-        underbody_probability=0.0,
-        interference_probability=0.0,
-    )
+    mp = replace(MultipathConfig.off(), ground_probability=1.0, ground_loss_db=0.0)
     target = actor(box((1.0, 1.0, 1.0), centre=(0.0, 0.0, 1.5)), 1, (20.0, 0.0, 0.0), (5.0, 0.0, 0.0))
     det = scan(scene(target, reflectors=(GROUND_PLANE,)), oracle(multipath=mp, peak_search=False))
     ghost = of_instance(det, 1, RadarOrigin.GHOST_GROUND)
@@ -157,14 +145,7 @@ def test_ground_ghost_lies_below_the_road():
 
 
 def test_double_bounce_appears_at_twice_the_range_and_twice_the_range_rate():
-    mp = MultipathConfig(
-        ground_probability=0.0,
-        wall_probability=0.0,
-        double_bounce_probability=1.0,
-        double_bounce_loss_db=0.0,
-        underbody_probability=0.0,
-        interference_probability=0.0,
-    )
+    mp = replace(MultipathConfig.off(), double_bounce_probability=1.0, double_bounce_loss_db=0.0)
     target = actor(box((1.0, 1.0, 1.0), centre=(0.0, 0.0, 0.5)), 1, (15.0, 0.0, 0.0), (4.0, 0.0, 0.0))
     det = scan(scene(target), oracle(multipath=mp))
     direct, ghost = of_instance(det, 1), of_instance(det, 1, RadarOrigin.GHOST_DOUBLE_BOUNCE)
@@ -174,14 +155,11 @@ def test_double_bounce_appears_at_twice_the_range_and_twice_the_range_rate():
 
 
 def test_underbody_return_comes_from_beyond_the_vehicle_with_its_doppler():
-    mp = MultipathConfig(
-        ground_probability=0.0,
-        wall_probability=0.0,
-        double_bounce_probability=0.0,
+    mp = replace(
+        MultipathConfig.off(),
         underbody_probability=1.0,
         underbody_loss_db=0.0,
         underbody_extra_range_m=(3.0, 3.0),
-        interference_probability=0.0,
     )
     target = actor(box((1.0, 1.0, 0.6), centre=(0.0, 0.0, 0.4)), 1, (15.0, 0.0, 0.0), (-3.0, 0.0, 0.0))
     det = scan(scene(target), oracle(multipath=mp))
@@ -193,13 +171,7 @@ def test_underbody_return_comes_from_beyond_the_vehicle_with_its_doppler():
 
 def test_interference_gives_one_rigid_object_contradictory_doppler():
     def run(p):
-        mp = MultipathConfig(
-            ground_probability=0.0,
-            wall_probability=0.0,
-            double_bounce_probability=0.0,
-            underbody_probability=0.0,
-            interference_probability=p,
-        )
+        mp = replace(MultipathConfig.off(), interference_probability=p)
         truck = actor(box((6.0, 2.5, 3.0), centre=(0.0, 0.0, 1.5)), 1, (20.0, 0.0, 0.0), (6.0, 0.0, 0.0))
         return scan(scene(truck), oracle(multipath=mp), seed=3)
 
