@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import uuid
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
@@ -276,8 +277,8 @@ class SceneWriter:
 def write_scene(
     path: str | os.PathLike[str], frames: list[Frame], attrs: Mapping[str, str] | None = None
 ) -> Path:
-    """Write all frames at once (atomic)."""
-    with SceneWriter(path, run_key="write_scene", attrs=attrs) as writer:
+    """Write all frames at once (atomic; never resumes a partial file left by another write)."""
+    with SceneWriter(path, run_key=f"write_scene {uuid.uuid4()}", attrs=attrs) as writer:
         for frame in frames:
             writer.write(frame)
     return Path(path)

@@ -161,3 +161,12 @@ def test_incomplete_or_wrapping_keys_are_refused_with_the_frame_named(tmp_path):
         f["100000/lidar"][0, 0] = np.nan
     with pytest.raises(InputError, match=r"u\.h5:100000: lidar\.points_m: holds NaN"):
         read_scene(path)
+
+
+def test_write_scene_never_resumes_a_stale_partial(tmp_path):
+    path = tmp_path / "s.h5"
+    stale = SceneWriter(path, run_key="write_scene")
+    stale.write(make_frame(7))  # a frame from some other, interrupted write
+    stale.abort()
+    write_scene(path, [make_frame(0), make_frame(1)])
+    assert frame_names(path) == ["0", "100000"]
