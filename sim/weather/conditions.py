@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from dogflow.errors import InputError
 from dogflow.validation import bounded, choice, flag, real, validate
 from sim.weather.model import DEFAULT_MODEL, WeatherModel
-from sim.weather.surface import DEFAULT_SURFACE, SurfaceModel
+from sim.weather.surface import DEFAULT_SURFACE, SurfaceModel, water_film_depth_mm
 
 VISIBILITY_CONVENTIONS = ("mor", "koschmieder")
 CLUTTER_RETURNS = ("strongest", "last")
@@ -83,8 +83,6 @@ class Weather:
         """Water film above the road texture (mm): as given, else from the rain rate (Gallaway)."""
         if self.water_film_mm is not None:
             return float(self.water_film_mm)
-        from sim.weather.road import water_film_depth_mm
-
         return water_film_depth_mm(self.rain_rate_mmph, self.surface)
 
     @property

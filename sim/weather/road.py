@@ -31,25 +31,8 @@ from sim.rig import LidarSpec
 from sim.weather.conditions import Weather
 from sim.weather.extinction import extinction
 from sim.weather.particles import Particles, detection_threshold, min_candidate_ratio
-from sim.weather.surface import SurfaceModel
 
 Array = np.ndarray
-
-
-def water_film_depth_mm(rain_rate_mmph: float, surface: SurfaceModel) -> float:
-    """Gallaway's water film depth above the texture (mm) for a rain rate (mm/h); 0 when dry or negative."""
-    if rain_rate_mmph <= 0:
-        return 0.0
-    s = surface
-    depth = (
-        s.film_coeff
-        * s.texture_depth_mm**0.11
-        * s.drainage_length_m**0.43
-        * rain_rate_mmph**0.59
-        * s.cross_slope**-0.42
-        - s.texture_depth_mm
-    )
-    return max(float(depth), 0.0)
 
 
 def flooded_fraction(weather: Weather) -> float:

@@ -18,10 +18,9 @@ from sim.weather.road import (
     flooded_fraction,
     fresnel_reflectance,
     mirror_candidates,
-    water_film_depth_mm,
     wet_factor,
 )
-from sim.weather.surface import SurfaceModel
+from sim.weather.surface import SurfaceModel, water_film_depth_mm
 from tests.sim.scenes import box_asset, plane_asset, scene_of
 from tests.validator import validate_h5
 
