@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from sim.radar.config import RadarConfig
@@ -141,7 +142,35 @@ def local_maxima(sorted_keys: Array, power: Array) -> Array:
 
     sorted_keys (D,) int64 strictly increasing keys of the detected cells, power (D,) their measured power.
     Peak search on the range-Doppler(-angle) spectrum: the weaker cells around a peak are its mainlobe.
+    Compiled: for each neighbour offset one merge pass over the sorted keys (O(26 D)); the same comparisons
+    as `local_maxima_numpy`, so the same result (tests/sim/radar/test_radar_cells.py).
     """
+    if len(sorted_keys) < 2:
+        return np.ones(len(sorted_keys), dtype=bool)
+    return _local_maxima_kernel(
+        np.ascontiguousarray(sorted_keys, dtype=np.int64), np.ascontiguousarray(power, dtype=np.float64)
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _local_maxima_kernel(keys: Array, power: Array) -> Array:
+    d = len(keys)
+    peak = np.ones(d, dtype=np.bool_)
+    for offset in _PEAK_OFFSETS:
+        k = 0  # keys[i] + offset grows with i: the match pointer only moves forward
+        for i in range(d):
+            query = keys[i] + offset
+            while k < d and keys[k] < query:
+                k += 1
+            if k == d:
+                break
+            if keys[k] == query and (power[k] > power[i] or (power[k] == power[i] and offset < 0)):
+                peak[i] = False
+    return peak
+
+
+def local_maxima_numpy(sorted_keys: Array, power: Array) -> Array:
+    """The reference of `local_maxima`: every neighbour of every cell looked up by binary search."""
     d = len(sorted_keys)
     if d < 2:
         return np.ones(d, dtype=bool)

@@ -238,6 +238,7 @@ class SceneCaster:
             PosesAt.of(scene.objects[i].motion, np.zeros(1)).rotation is not None  # type: ignore[arg-type]
             for i in self._actors
         )
+        self._sweeps: dict[tuple[tuple[int, ...], float, float], tuple[Array, Array]] = {}
 
     def cast(
         self, origins_m: Array, directions: Array, times_s: Array | float, max_range_m: Array | float
@@ -313,7 +314,11 @@ class SceneCaster:
 
     def _sweep(self, slots: list[int], t_lo: float, t_hi: float) -> tuple[Array, Array]:
         """Bounding spheres of the meshes `slots` swept over [t_lo, t_hi]: centres (S, 3) at mid-time,
-        radii (S,) grown by the farthest the centre can move in half the span."""
+        radii (S,) grown by the farthest the centre can move in half the span. Kept for the last few spans
+        (read-only): the radars' fan and occlusion casts of one frame share theirs."""
+        key = (tuple(slots), t_lo, t_hi)
+        if key in self._sweeps:
+            return self._sweeps[key]
         t_mid, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
         centres, swept = np.empty((len(slots), 3)), np.empty(len(slots))
         for row, k in enumerate(slots):
@@ -325,6 +330,11 @@ class SceneCaster:
                 radius + (speed + motion.max_yaw_rate_radps * float(np.linalg.norm(body_centre))) * half
             )
             centres[row] = motion.to_world(body_centre[None], np.array([t_mid]))[0]
+        centres.setflags(write=False)
+        swept.setflags(write=False)
+        if len(self._sweeps) >= 8:
+            self._sweeps.clear()
+        self._sweeps[key] = (centres, swept)
         return centres, swept
 
     def _cast_each(

@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sim.radar import RadarConfig
-from sim.radar.cells import cell_indices, local_maxima, merge, pack
+from sim.radar.cells import cell_indices, local_maxima, local_maxima_numpy, merge, pack
 from sim.radar.measurement import accuracy_factor, alias, directions_of, geometry_of, in_coverage
 
 CFG = RadarConfig()
@@ -83,6 +83,21 @@ def test_local_maxima_match_a_brute_force_neighbourhood_search():
                 if neighbour and stronger:
                     expected[i] = False
         np.testing.assert_array_equal(local_maxima(keys, power), expected)
+        np.testing.assert_array_equal(local_maxima_numpy(keys, power), expected)
+
+
+def test_compiled_peak_search_equals_the_numpy_reference_on_dense_maps():
+    # thousands of cells packed into a few range and azimuth cells (most have neighbours), ties in power
+    rng = np.random.default_rng(5)
+    for n in (2, 3, 50, 5000):
+        idx = np.column_stack(
+            [rng.integers(0, 10, n), rng.integers(-5, 5, n), rng.integers(0, 2, n), rng.integers(0, 20, n)]
+        )
+        keys = np.unique(pack(idx))
+        power = rng.integers(0, 20, len(keys)).astype(float)
+        expected = local_maxima_numpy(keys, power)
+        np.testing.assert_array_equal(local_maxima(keys, power), expected)
+    assert 0 < expected.sum() < 0.5 * len(keys)  # the dense map has both peaks and suppressed cells
 
 
 def test_different_doppler_separates_returns_in_one_range_angle_cell():
