@@ -16,6 +16,7 @@ nearest parts share azimuth cells. Vectorised: integer keys, np.unique, bincount
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numba
@@ -88,7 +89,26 @@ def merge(config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Arr
 
     range_m (N,), sensor-frame unit direction (N, 3), aliased v_meas_mps (N,), mean SNR (N,) linear.
     Cells come out in key order (range-major); ties for the dominant scatterer go to the later index.
+    The per-cell sums run in one compiled pass (`merge_numpy`: the numpy reference, equal bit for bit).
     """
+    return _merge(config, range_m, direction, v_meas_mps, snr, _cell_sums_kernel)
+
+
+def merge_numpy(
+    config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Array, snr: Array
+) -> Cells:
+    """The reference of `merge`: the per-cell sums by np.bincount and np.maximum.at."""
+    return _merge(config, range_m, direction, v_meas_mps, snr, _cell_sums_numpy)
+
+
+CellSums = Callable[[Array, int, Array, Array, Array, Array], tuple[Array, Array, Array]]
+"""(inv (N,) cell of each return, C, snr (N,), range_m (N,), v (N,), direction (N, 3)) -> per cell: sums
+(6, C) of snr, snr R, snr v, snr u_x, snr u_y, snr u_z; dominant (C,) its strongest return; count (C,)."""
+
+
+def _merge(
+    config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Array, snr: Array, sums_of: CellSums
+) -> Cells:
     n = len(range_m)
     if n == 0:
         z = np.zeros(0)
@@ -99,27 +119,63 @@ def merge(config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Arr
     el = np.arcsin(np.clip(uz, -1.0, 1.0))
     keys = _pack(*_indices(config, range_m, sin_az, el, v_meas_mps))
     key, inv = np.unique(keys, return_inverse=True)
-    c = len(key)
-    total = np.bincount(inv, snr, c)
-    mean_r = np.bincount(inv, snr * range_m, c) / total
-    mean_v = np.bincount(inv, snr * v_meas_mps, c) / total
-    mx, my, mz = (np.bincount(inv, snr * comp, c) for comp in (ux, uy, uz))
+    sums, dominant, count = sums_of(
+        inv,
+        len(key),
+        np.asarray(snr, dtype=np.float64),
+        np.asarray(range_m, dtype=np.float64),
+        np.asarray(v_meas_mps, dtype=np.float64),
+        np.asarray(direction, dtype=np.float64),
+    )
+    total, mx, my, mz = sums[0], sums[3], sums[4], sums[5]
     norm = np.sqrt(mx * mx + my * my + mz * mz)
+    return Cells(
+        key=key,
+        snr=total,
+        range_m=sums[1] / total,
+        azimuth_rad=np.arctan2(my, mx),
+        elevation_rad=np.arcsin(np.clip(mz / norm, -1.0, 1.0)),
+        radial_velocity_mps=sums[2] / total,
+        dominant=dominant,
+        count=count,
+    )
+
+
+def _cell_sums_numpy(
+    inv: Array, c: int, snr: Array, range_m: Array, v: Array, direction: Array
+) -> tuple[Array, Array, Array]:
+    weights = (snr, snr * range_m, snr * v, snr * direction[:, 0], snr * direction[:, 1], snr * direction[:, 2])
+    sums = np.stack([np.bincount(inv, w, c) for w in weights])
     strongest = np.zeros(c)
     np.maximum.at(strongest, inv, snr)
     rows = np.flatnonzero(snr == strongest[inv])
     dominant = np.empty(c, dtype=np.int64)
     dominant[inv[rows]] = rows
-    return Cells(
-        key=key,
-        snr=total,
-        range_m=mean_r,
-        azimuth_rad=np.arctan2(my, mx),
-        elevation_rad=np.arcsin(np.clip(mz / norm, -1.0, 1.0)),
-        radial_velocity_mps=mean_v,
-        dominant=dominant,
-        count=np.bincount(inv, minlength=c),
-    )
+    return sums, dominant, np.bincount(inv, minlength=c)
+
+
+@numba.njit(cache=True, nogil=True)
+def _cell_sums_kernel(
+    inv: Array, c: int, snr: Array, range_m: Array, v: Array, direction: Array
+) -> tuple[Array, Array, Array]:
+    # in input order, products rounded separately: the additions of np.bincount, in its order
+    sums = np.zeros((6, c))
+    strongest = np.zeros(c)
+    dominant = np.empty(c, dtype=np.int64)
+    count = np.zeros(c, dtype=np.int64)
+    for i in range(len(inv)):
+        k, s = inv[i], snr[i]
+        sums[0, k] += s
+        sums[1, k] += s * range_m[i]
+        sums[2, k] += s * v[i]
+        sums[3, k] += s * direction[i, 0]
+        sums[4, k] += s * direction[i, 1]
+        sums[5, k] += s * direction[i, 2]
+        count[k] += 1
+        if s >= strongest[k]:  # the later of equals, as the reference's last write
+            strongest[k] = s
+            dominant[k] = i
+    return sums, dominant, count
 
 
 _STEP_A = 1 << (_ELEVATION_BITS + _DOPPLER_BITS)

@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sim.radar import RadarConfig
-from sim.radar.cells import cell_indices, local_maxima, local_maxima_numpy, merge, pack
+from sim.radar.cells import Cells, cell_indices, local_maxima, local_maxima_numpy, merge, merge_numpy, pack
 from sim.radar.measurement import accuracy_factor, alias, directions_of, geometry_of, in_coverage
 
 CFG = RadarConfig()
@@ -196,3 +196,19 @@ def test_side_by_side_targets_at_one_range_and_speed_merge_or_separate_end_to_en
         assert seen == {1}
     else:
         assert seen == {1, 2}
+
+
+def test_compiled_cell_merge_equals_the_numpy_reference_bit_for_bit():
+    # many returns per cell (a few ranges and angles), equal SNRs (the dominant's tie-break), float sums
+    rng = np.random.default_rng(9)
+    n = 20000
+    r = 20.0 + rng.integers(0, 30, n) * 0.07 + rng.random(n) * 1e-3
+    az, el = rng.integers(-3, 4, n) * 0.01, rng.integers(-1, 2, n) * 0.02
+    u = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    v = rng.integers(-5, 5, n) * 0.3 * CFG.doppler_resolution_mps
+    snr = np.where(rng.random(n) < 0.5, rng.integers(1, 4, n).astype(float), rng.random(n) * 3.0)
+    compiled, reference = merge(CFG, r, u, v, snr), merge_numpy(CFG, r, u, v, snr)
+    assert len(reference) < n / 5  # cells hold several returns each
+    for name in Cells.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(compiled, name), getattr(reference, name), err_msg=name)
+
