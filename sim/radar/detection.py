@@ -318,6 +318,36 @@ def rain_false_alarm_probability(config: RadarConfig, cnr: Array, reference_cnr:
     return (1.0 + t * (1.0 + np.asarray(reference_cnr)) / (1.0 + np.asarray(cnr))) ** (-n)
 
 
+RAIN_BOUND_MARGIN = 1e-9
+"""Relative margin of the bound on the rain cells' excess alarm probability (`rain_alarm_cells`): far wider
+than the rounding of the few operations it bounds (a few ulp each)."""
+
+
+@lru_cache(maxsize=16)
+def _window_ratio_min(grid: RainCells) -> float:
+    """min over the live cells of (1 + c_ref) / (1 + c): the brightest cell against its CFAR window."""
+    return float(np.min((1.0 + grid.live_reference) / (1.0 + grid.live_cnr), initial=np.inf))
+
+
+def rain_alarm_cells(
+    config: RadarConfig, grid: RainCells, texture: Array | float, uniform: Array
+) -> tuple[Array, Array]:
+    """The live cells of `grid` (indices into grid.live, ascending) that add an alarm and their clutter-to-
+    noise c X: uniform (M,) < rain_false_alarm_probability(c X, c_ref) - P_fa, texture X (M,) or one value.
+
+    The law (1 + T (1 + c_ref) / (1 + c X))^-N is at most that of 1 + T r_min / max(X_max, 1), r_min the
+    grid's least (1 + c_ref) / (1 + c), so a cell whose uniform is above that bound cannot alarm (94 % of
+    them at 10 mm/h in the default configuration); the law is evaluated on the others only, with the same expression, so the outcome is the full
+    evaluation's bit for bit (tests/sim/radar/test_radar_fast_paths.py)."""
+    t, n, p_fa = config.cfar_threshold_factor, config.cfar_reference_cells, config.false_alarm_probability
+    x_max = float(np.max(texture, initial=1.0))
+    base_lo = 1.0 + t * _window_ratio_min(grid) * (1.0 - RAIN_BOUND_MARGIN) / x_max
+    rows = np.flatnonzero(uniform < base_lo ** (-n) * (1.0 + RAIN_BOUND_MARGIN))
+    c = grid.live_cnr[rows] * (texture[rows] if isinstance(texture, np.ndarray) else texture)
+    alarm = uniform[rows] < rain_false_alarm_probability(config, c, grid.live_reference[rows]) - p_fa
+    return rows[alarm], c[alarm]
+
+
 def rain_clutter(
     config: RadarConfig,
     rain_rate_mmph: float,
@@ -340,11 +370,8 @@ def rain_clutter(
     grid = rain_cells_cached(config, rain_rate_mmph)
     cells = grid.live
     texture = rng.gamma(texture_shape, 1.0 / texture_shape, len(cells)) if np.isfinite(texture_shape) else 1.0
-    c_cell = grid.live_cnr * texture
-    excess = rain_false_alarm_probability(config, c_cell, grid.live_reference)
-    excess -= config.false_alarm_probability
-    chosen = rng.random(len(cells)) < excess
-    hit, c = cells[chosen], c_cell[chosen]
+    chosen, c = rain_alarm_cells(config, grid, texture, rng.random(len(cells)))
+    hit = cells[chosen]
     ir, ia, ie = np.unravel_index(hit, grid.cnr.shape)
     n = config.cfar_reference_cells
     ref = rng.gamma(n, 1.0, len(hit)) * (1.0 + grid.live_reference[chosen])

@@ -13,7 +13,13 @@ from sim import assets
 from sim.materials import RadarClass, material_index, radar_class_of
 from sim.motion import RigidMotion
 from sim.radar import MultipathConfig, RadarConfig, detection, rig_scans, scan_radar, scan_time_for
-from sim.radar.detection import rain_cells, rain_cells_cached, rain_clutter
+from sim.radar.detection import (
+    rain_alarm_cells,
+    rain_cells,
+    rain_cells_cached,
+    rain_clutter,
+    rain_false_alarm_probability,
+)
 from sim.radar.multipath import Legs, cast_legs
 from sim.raycast import make_caster
 from sim.rig import MountedRadar, Rig, minimal_rig, mount
@@ -55,6 +61,26 @@ def test_rain_clutter_from_the_cache_equals_the_uncached_clutter_draw_for_draw(m
     # the drops' Doppler is per scan (the sensor's motion), not cached: another velocity, another Doppler
     slower = rain_clutter(RAIN_CONFIG, rate, 0.5 * V_SENSOR, np.random.default_rng(7))
     assert not np.array_equal(slower.radial_velocity_mps, uncached.radial_velocity_mps)
+
+
+@pytest.mark.parametrize("rate", [2.0, 10.0, 100.0])
+def test_rain_alarms_from_the_bounded_cells_equal_the_law_evaluated_on_every_cell(rate):
+    # the default radar's full grid (~1e6 live cells), textured and untextured
+    config = RadarConfig()
+    grid = rain_cells_cached(config, rate)
+    rng = np.random.default_rng(3)
+    m = len(grid.live)
+    alarms = []
+    for texture in (rng.gamma(4.0, 0.25, m), 1.0):
+        u = rng.random(m)
+        c = grid.live_cnr * texture
+        law = rain_false_alarm_probability(config, c, grid.live_reference)
+        everywhere = u < law - config.false_alarm_probability
+        rows, c_alarm = rain_alarm_cells(config, grid, texture, u)
+        np.testing.assert_array_equal(rows, np.flatnonzero(everywhere))
+        np.testing.assert_array_equal(c_alarm, c[everywhere])
+        alarms.append(len(rows))
+    assert alarms[0] > 0 or rate < 10.0  # textured rain bright enough to alarm
 
 
 def test_one_cast_for_many_image_paths_equals_each_path_cast_alone():
