@@ -16,8 +16,9 @@ for a core, CPU time the work. Both the radars' casts (< 40 k rays) and the refe
 2. the six radars against the actor count (1 / 10 / 50 / 200 cars on the scenario's road), with the cost
    per actor (slope against the 1-actor scene).
 Parts are measured by wrapping the stage functions that `sim.radar.simulate` calls (exclusive time: a part
-nested in another counts in the outer one, so the occlusion casts of multipath count as multipath). Compare
-the ratios of one run. Never asserts a time.
+nested in another counts in the outer one, so the occlusion casts of multipath count as multipath); the
+seeding of the random streams (`rng_for`, as the Simulator seeds them) is its own part where no stage
+holds it. Compare the ratios of one run. Never asserts a time.
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ PARTS: dict[str, tuple[str, ...]] = {
     "measurement": ("measure", "reported_rcs_dbsm", "directions_of"),
     "storage": ("fuse", "_as_reported"),
 }
+STREAMS = "random streams"  # seeding the generators of every radar and model (rng_for), outside the parts
 _POOL = ThreadPoolExecutor(THREADS)
 
 
@@ -100,7 +102,7 @@ class PartTimer:
         self.ms: dict[str, float] = collections.defaultdict(float)
         self._stack: list[float] = []  # time spent in nested parts, per open call
 
-    def _wrap(self, part: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    def wrap(self, part: str, fn: Callable[..., Any]) -> Callable[..., Any]:
         def timed(*a: Any, **kw: Any) -> Any:
             if self._stack:  # nested: the outer part owns it
                 return fn(*a, **kw)
@@ -124,7 +126,7 @@ class PartTimer:
         }
         part_of = {name: part for part, names in PARTS.items() for name in names}
         for name, fn in originals.items():
-            setattr(radar_sim, name, self._wrap(part_of[name], fn))
+            setattr(radar_sim, name, self.wrap(part_of[name], fn))
         try:
             yield
         finally:
@@ -170,6 +172,7 @@ def run_frames(
         raw_cast(ref, o, d, far)  # warm: Embree builds its BVH on the first cast
         timer = PartTimer()
         fan_caster = _FanCaster(caster, timer)
+        rng_for = timer.wrap(STREAMS, functools.partial(frame_rng, k))
         with timer.installed():
             t0 = time.process_time()
             simulate_radars(
@@ -178,7 +181,7 @@ def run_frames(
                 rig,
                 t,
                 config,
-                functools.partial(frame_rng, k),
+                rng_for,
                 rain_mmph,
             )
             t1 = time.process_time()
@@ -187,7 +190,7 @@ def run_frames(
         if k >= warmup:
             rows["total"].append((t1 - t0) * 1e3)
             rows["raw cast"].append((t2 - t1) * 1e3)
-            for part in PARTS:
+            for part in (*PARTS, STREAMS):
                 rows[part].append(timer.ms.get(part, 0.0))
             rows["other (glue)"].append(rows["total"][-1] - sum(timer.ms.values()))
             rows["rays"].append(float(len(o)))
@@ -217,7 +220,7 @@ def print_parts(title: str, result: dict[str, float]) -> None:
     raw = result["raw cast"]
     print(f"\n{title}: {result['rays']:.0f} rays, raw cast {raw:.2f} ms")
     print(f"  {'part':<16} {'ms/frame':>9} {'x raw':>7}")
-    for name in (*PARTS, "other (glue)", "total"):
+    for name in (*PARTS, STREAMS, "other (glue)", "total"):
         print(f"  {name:<16} {result[name]:9.2f} {result[name] / raw:7.2f}")
 
 

@@ -144,7 +144,14 @@ def _merge(
 def _cell_sums_numpy(
     inv: Array, c: int, snr: Array, range_m: Array, v: Array, direction: Array
 ) -> tuple[Array, Array, Array]:
-    weights = (snr, snr * range_m, snr * v, snr * direction[:, 0], snr * direction[:, 1], snr * direction[:, 2])
+    weights = (
+        snr,
+        snr * range_m,
+        snr * v,
+        snr * direction[:, 0],
+        snr * direction[:, 1],
+        snr * direction[:, 2],
+    )
     sums = np.stack([np.bincount(inv, w, c) for w in weights])
     strongest = np.zeros(c)
     np.maximum.at(strongest, inv, snr)

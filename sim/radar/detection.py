@@ -337,8 +337,9 @@ def rain_alarm_cells(
 
     The law (1 + T (1 + c_ref) / (1 + c X))^-N is at most that of 1 + T r_min / max(X_max, 1), r_min the
     grid's least (1 + c_ref) / (1 + c), so a cell whose uniform is above that bound cannot alarm (94 % of
-    them at 10 mm/h in the default configuration); the law is evaluated on the others only, with the same expression, so the outcome is the full
-    evaluation's bit for bit (tests/sim/radar/test_radar_fast_paths.py)."""
+    them at 10 mm/h in the default configuration); the law is evaluated on the others only, with the same
+    expression, so the outcome is the full evaluation's bit for bit
+    (tests/sim/radar/test_radar_fast_paths.py)."""
     t, n, p_fa = config.cfar_threshold_factor, config.cfar_reference_cells, config.false_alarm_probability
     x_max = float(np.max(texture, initial=1.0))
     base_lo = 1.0 + t * _window_ratio_min(grid) * (1.0 - RAIN_BOUND_MARGIN) / x_max

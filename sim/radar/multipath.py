@@ -49,6 +49,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from dogflow.errors import InputError
@@ -182,7 +183,78 @@ def specular_points(planes: Planes, plane: Array, sensor_m: Array, target_m: Arr
     bottom_m <= z <= height_m for vertical reflectors, z above the road under q on a profiled one). On a
     profiled road the mirror is the draped face's tangent plane at the exact specular point
     (`draped_tangent_planes`); where that solve does not converge the path is refused. plane (G,) int
-    plane indices, target_m (G, 3)."""
+    plane indices, target_m (G, 3). On flat ground one compiled pass, the operations of
+    `specular_points_numpy` in its order (dot products summed as numpy's einsum sums them), so the same
+    result bit for bit (tests/sim/radar/test_radar_fast_paths.py)."""
+    if planes.road is not None or len(plane) == 0:
+        return specular_points_numpy(planes, plane, sensor_m, target_m)
+    ok, q, p0, n = _flat_specular_kernel(
+        np.ascontiguousarray(plane, dtype=np.int64),
+        np.asarray(sensor_m, dtype=np.float64),
+        np.ascontiguousarray(target_m, dtype=np.float64),
+        planes.point,
+        planes.normal,
+        planes.one_sided,
+        planes.bounded,
+        planes.start,
+        planes.end,
+        planes.height_m,
+        planes.bottom_m,
+        planes.is_ground,
+    )
+    return Specular(ok, q, p0, n)
+
+
+@numba.njit(cache=True, nogil=True)
+def _flat_specular_kernel(
+    plane: Array,
+    s: Array,
+    t: Array,
+    point: Array,
+    normal: Array,
+    one_sided: Array,
+    bounded: Array,
+    start: Array,
+    end: Array,
+    height: Array,
+    bottom: Array,
+    is_ground: Array,
+) -> tuple[Array, Array, Array, Array]:  # pragma: no cover - compiled; checked against numpy
+    g_count = len(plane)
+    ok = np.empty(g_count, dtype=np.bool_)
+    q = np.empty((g_count, 3))
+    p0 = np.empty((g_count, 3))
+    n = np.empty((g_count, 3))
+    for g in range(g_count):
+        k = plane[g]
+        p0[g] = point[k]
+        n[g] = normal[k]
+        n0, n1, n2 = normal[k, 0], normal[k, 1], normal[k, 2]
+        a0, a1, a2 = s[0] - point[k, 0], s[1] - point[k, 1], s[2] - point[k, 2]
+        b0, b1, b2 = t[g, 0] - point[k, 0], t[g, 1] - point[k, 1], t[g, 2] - point[k, 2]
+        d_s = (a0 * n0 + a2 * n2) + a1 * n1  # numpy's einsum order over three columns
+        d_t = (b0 * n0 + b2 * n2) + b1 * n1
+        same = (d_s > 0 and d_t > 0) if one_sided[k] else d_s * d_t > 0
+        good = same and abs(d_t) > 1e-9
+        lam = d_s / (d_s + d_t if good else 1.0)
+        twice = 2.0 * d_t  # mirror_points: t - 2 ((t - p0) . n) n
+        for c in range(3):
+            image = t[g, c] - twice * normal[k, c]
+            q[g, c] = s[c] + lam * (image - s[c])
+        if bounded[k]:
+            e0, e1 = end[k, 0] - start[k, 0], end[k, 1] - start[k, 1]
+            along = ((q[g, 0] - start[k, 0]) * e0 + (q[g, 1] - start[k, 1]) * e1) / max(
+                e0 * e0 + e1 * e1, 1e-12
+            )
+            good = good and along >= 0.0 and along <= 1.0
+        z = q[g, 2]
+        good = good and z <= height[k] and (is_ground[k] or z >= bottom[k])
+        ok[g] = good
+    return ok, q, p0, n
+
+
+def specular_points_numpy(planes: Planes, plane: Array, sensor_m: Array, target_m: Array) -> Specular:
+    """`specular_points` in numpy: its reference on flat ground, its only path on a profiled road."""
     n = planes.normal[plane]
     p0 = planes.point[plane]
     converged = np.ones(len(plane), dtype=bool)

@@ -211,4 +211,3 @@ def test_compiled_cell_merge_equals_the_numpy_reference_bit_for_bit():
     assert len(reference) < n / 5  # cells hold several returns each
     for name in Cells.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(compiled, name), getattr(reference, name), err_msg=name)
-

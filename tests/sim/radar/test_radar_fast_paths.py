@@ -20,7 +20,7 @@ from sim.radar.detection import (
     rain_clutter,
     rain_false_alarm_probability,
 )
-from sim.radar.multipath import Legs, cast_legs
+from sim.radar.multipath import Legs, Planes, cast_legs, specular_points, specular_points_numpy
 from sim.raycast import make_caster
 from sim.rig import MountedRadar, Rig, minimal_rig, mount
 from sim.scene import SceneObject, barrier_faces
@@ -162,3 +162,37 @@ def test_radar_class_of_reads_the_material_table():
     out = radar_class_of(material)
     assert out.dtype == np.uint8
     assert out.tolist() == [int(c) for c in expected]
+
+
+def test_compiled_specular_points_equal_the_numpy_reference_bit_for_bit():
+    # the ground, vertical faces one- and two-sided, bounded and not, tilted (a jersey barrier's faces);
+    # sensors and targets on both sides, specular points inside and beyond the faces' extents
+    rng = np.random.default_rng(4)
+    p = 12
+    vertical = np.column_stack([rng.normal(size=(p, 2)), 0.3 * rng.normal(size=p)])
+    normal = np.where((np.arange(p) == 0)[:, None], [0.0, 0.0, 1.0], vertical)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    start = rng.uniform(-30.0, 30.0, (p, 2))
+    end = start + rng.uniform(-40.0, 40.0, (p, 2))
+    point = np.column_stack([start, np.zeros(p)])
+    planes = Planes(
+        point=point,
+        normal=normal,
+        is_ground=np.arange(p) == 0,
+        bounded=np.arange(p) % 3 != 0,
+        start=start,
+        end=end,
+        height_m=np.where(np.arange(p) == 0, np.inf, rng.uniform(0.5, 3.0, p)),
+        bottom_m=rng.uniform(-0.5, 0.5, p),
+        one_sided=np.arange(p) % 2 == 1,
+        loss_db=np.full(p, 3.0),
+        probability=np.full(p, 0.5),
+    )
+    for sensor in (np.array([0.3, -1.0, 1.2]), np.array([-12.0, 20.0, 0.4])):
+        plane = rng.integers(0, p, 20000)
+        target = rng.uniform(-50.0, 50.0, (20000, 3)) * [1.0, 1.0, 0.05] + [0.0, 0.0, 1.0]
+        compiled = specular_points(planes, plane, sensor, target)
+        reference = specular_points_numpy(planes, plane, sensor, target)
+        assert 0.05 < reference.ok.mean() < 0.95  # paths both found and refused
+        for got, want in zip(compiled, reference, strict=True):
+            np.testing.assert_array_equal(got, want)
