@@ -196,3 +196,26 @@ def test_compiled_specular_points_equal_the_numpy_reference_bit_for_bit():
         assert 0.05 < reference.ok.mean() < 0.95  # paths both found and refused
         for got, want in zip(compiled, reference, strict=True):
             np.testing.assert_array_equal(got, want)
+
+
+def test_the_casters_kept_swept_spheres_equal_fresh_ones_and_cast_the_same_hits():
+    # the radars' fan and occlusion casts of a frame share their time span: the caster keeps its swept
+    # spheres; a cast through the kept spheres hits exactly what a fresh caster's cast hits
+    car = actor(box((4.0, 1.8, 1.4), centre=(0.0, 0.0, 0.7)), 1, (20.0, 0.0, 0.0), (10.0, 0.0, 0.0), 0.0, 0.3)
+    world = scene(SceneObject(ground()), car)
+    warm = make_caster(world, "embree")
+    rng = np.random.default_rng(2)
+    d = np.column_stack([np.ones(500), rng.uniform(-0.2, 0.2, 500), rng.uniform(-0.1, 0.0, 500)])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o, t = np.tile([0.0, 0.0, 1.0], (500, 1)), np.where(np.arange(500) < 250, 0.1, 0.15)
+    first = warm.cast(o, d, t, 80.0)
+    again = warm.cast(o, d, t, 80.0)  # its spheres from the first cast
+    fresh = make_caster(world, "embree").cast(o, d, t, 80.0)
+    assert np.isin(1, first.object_index)  # some rays hit the car
+    for name in ("distance_m", "object_index", "triangle_index", "normal", "cos_incidence"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name), err_msg=name)
+        np.testing.assert_array_equal(getattr(first, name), getattr(fresh, name), err_msg=name)
+    kept = warm._sweep([0], 0.1, 0.15)
+    for a, b in zip(kept, make_caster(world, "embree")._sweep([0], 0.1, 0.15), strict=True):
+        np.testing.assert_array_equal(a, b)
+        assert not a.flags.writeable
