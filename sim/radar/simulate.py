@@ -248,7 +248,9 @@ def _noise(job: _ScanJob) -> FalseAlarms:
     fa = false_alarms(job.config, job.rng(STREAM_FALSE_ALARMS))
     v_sensor = job.state.world_R_sensor.T @ job.state.velocity_mps
     rain = rain_clutter(job.config, job.rain_rate_mmph, v_sensor, job.rng(STREAM_RAIN_CLUTTER))
-    return FalseAlarms(*(np.r_[getattr(fa, f), getattr(rain, f)] for f in FalseAlarms.__dataclass_fields__))
+    return FalseAlarms(
+        *(np.concatenate([getattr(fa, f), getattr(rain, f)]) for f in FalseAlarms.__dataclass_fields__)
+    )
 
 
 def _strongest(snr: Array, cap: int) -> Array:
@@ -278,11 +280,11 @@ def _report(job: _ScanJob, det: _Detected, interference_clear: Array) -> RadarDe
     fa = _noise(job)
     nf = len(fa)
     cells, hit = det.cells, det.hit
-    r_all = np.r_[cells.range_m[hit], fa.range_m]
-    az_all = np.r_[cells.azimuth_rad[hit], fa.azimuth_rad]
-    el_all = np.r_[cells.elevation_rad[hit], fa.elevation_rad]
-    v_all = np.r_[cells.radial_velocity_mps[hit] + shift, fa.radial_velocity_mps]
-    snr_all = np.r_[det.measured_snr, fa.measured_snr]
+    r_all = np.concatenate([cells.range_m[hit], fa.range_m])
+    az_all = np.concatenate([cells.azimuth_rad[hit], fa.azimuth_rad])
+    el_all = np.concatenate([cells.elevation_rad[hit], fa.elevation_rad])
+    v_all = np.concatenate([cells.radial_velocity_mps[hit] + shift, fa.radial_velocity_mps])
+    snr_all = np.concatenate([det.measured_snr, fa.measured_snr])
     meas = measure(cfg, r_all, az_all, el_all, v_all, snr_all, job.rng(STREAM_MEASUREMENT))
     chosen = _strongest(snr_all, cfg.max_detections)
     u = directions_of(meas.azimuth_rad[chosen], meas.elevation_rad[chosen])
@@ -303,12 +305,12 @@ def _report(job: _ScanJob, det: _Detected, interference_clear: Array) -> RadarDe
         azimuth_rad=az,
         elevation_rad=el,
         radial_velocity_mps=v,
-        instance_id=np.r_[instance, zi][chosen],
-        category=np.r_[category, np.zeros(nf, np.uint8)][chosen],
-        velocity_mps=np.r_[det.velocity_mps, np.zeros((nf, 3))][chosen],
-        origin=np.r_[origin, np.full(nf, RadarOrigin.NOISE, np.uint8)][chosen],
-        source_instance=np.r_[det.source, zi][chosen].astype(np.int32),
-        true_position_m=np.r_[det.position_m, np.full((nf, 3), np.nan)][chosen],
+        instance_id=np.concatenate([instance, zi])[chosen],
+        category=np.concatenate([category, np.zeros(nf, np.uint8)])[chosen],
+        velocity_mps=np.concatenate([det.velocity_mps, np.zeros((nf, 3))])[chosen],
+        origin=np.concatenate([origin, np.full(nf, RadarOrigin.NOISE, np.uint8)])[chosen],
+        source_instance=np.concatenate([det.source, zi])[chosen].astype(np.int32),
+        true_position_m=np.concatenate([det.position_m, np.full((nf, 3), np.nan)])[chosen],
     )
 
 
