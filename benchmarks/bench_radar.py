@@ -16,9 +16,9 @@ for a core, CPU time the work. Both the radars' casts (< 40 k rays) and the refe
 2. the six radars against the actor count (1 / 10 / 50 / 200 cars on the scenario's road), with the cost
    per actor (slope against the 1-actor scene).
 Parts are measured by wrapping the stage functions that `sim.radar.simulate` calls (exclusive time: a part
-nested in another counts in the outer one, so the occlusion casts of multipath count as multipath); the
-seeding of the random streams (`rng_for`, as the Simulator seeds them) is its own part where no stage
-holds it. Compare the ratios of one run. Never asserts a time.
+nested in another counts in the outer one). The occlusion casts of the multipath legs (`cast_legs`) are a
+part of their own, and so is the seeding of the random streams (`rng_for`, seeded as the Simulator seeds
+them) where no stage holds it. Compare the ratios of one run. Never asserts a time.
 """
 
 from __future__ import annotations
@@ -62,8 +62,8 @@ PARTS: dict[str, tuple[str, ...]] = {
         "interference",
         "interference_candidates",
         "interference_of",
-        "cast_legs",
     ),
+    "occlusion casts": ("cast_legs",),
     "detection/CFAR": ("geometry_of", "in_coverage", "alias", "merge", "detect_cells", "local_maxima"),
     "clutter": ("false_alarms", "rain_clutter"),
     "measurement": ("measure", "reported_rcs_dbsm", "directions_of"),
