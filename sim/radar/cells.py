@@ -164,7 +164,7 @@ def _cell_sums_numpy(
 @numba.njit(cache=True, nogil=True)
 def _cell_sums_kernel(
     inv: Array, c: int, snr: Array, range_m: Array, v: Array, direction: Array
-) -> tuple[Array, Array, Array]:
+) -> tuple[Array, Array, Array]:  # pragma: no cover - compiled; checked against numpy
     # in input order, products rounded separately: the additions of np.bincount, in its order
     sums = np.zeros((6, c))
     strongest = np.zeros(c)
@@ -216,7 +216,9 @@ def local_maxima(sorted_keys: Array, power: Array) -> Array:
 
 
 @numba.njit(cache=True, nogil=True)
-def _local_maxima_kernel(keys: Array, power: Array) -> Array:
+def _local_maxima_kernel(
+    keys: Array, power: Array
+) -> Array:  # pragma: no cover - compiled; checked against numpy
     d = len(keys)
     peak = np.ones(d, dtype=np.bool_)
     for offset in _PEAK_OFFSETS:
