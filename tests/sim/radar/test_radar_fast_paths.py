@@ -13,8 +13,14 @@ from sim import assets
 from sim.materials import RadarClass, material_index, radar_class_of
 from sim.motion import RigidMotion
 from sim.radar import MultipathConfig, RadarConfig, detection, rig_scans, scan_radar, scan_time_for
-from sim.radar.detection import rain_cells, rain_cells_cached, rain_clutter
-from sim.radar.multipath import Legs, cast_legs
+from sim.radar.detection import (
+    rain_alarm_cells,
+    rain_cells,
+    rain_cells_cached,
+    rain_clutter,
+    rain_false_alarm_probability,
+)
+from sim.radar.multipath import Legs, Planes, cast_legs, specular_points, specular_points_numpy
 from sim.raycast import make_caster
 from sim.rig import MountedRadar, Rig, minimal_rig, mount
 from sim.scene import SceneObject, barrier_faces
@@ -55,6 +61,26 @@ def test_rain_clutter_from_the_cache_equals_the_uncached_clutter_draw_for_draw(m
     # the drops' Doppler is per scan (the sensor's motion), not cached: another velocity, another Doppler
     slower = rain_clutter(RAIN_CONFIG, rate, 0.5 * V_SENSOR, np.random.default_rng(7))
     assert not np.array_equal(slower.radial_velocity_mps, uncached.radial_velocity_mps)
+
+
+@pytest.mark.parametrize("rate", [2.0, 10.0, 100.0])
+def test_rain_alarms_from_the_bounded_cells_equal_the_law_evaluated_on_every_cell(rate):
+    # the default radar's full grid (~1e6 live cells), textured and untextured
+    config = RadarConfig()
+    grid = rain_cells_cached(config, rate)
+    rng = np.random.default_rng(3)
+    m = len(grid.live)
+    alarms = []
+    for texture in (rng.gamma(4.0, 0.25, m), 1.0):
+        u = rng.random(m)
+        c = grid.live_cnr * texture
+        law = rain_false_alarm_probability(config, c, grid.live_reference)
+        everywhere = u < law - config.false_alarm_probability
+        rows, c_alarm = rain_alarm_cells(config, grid, texture, u)
+        np.testing.assert_array_equal(rows, np.flatnonzero(everywhere))
+        np.testing.assert_array_equal(c_alarm, c[everywhere])
+        alarms.append(len(rows))
+    assert alarms[0] > 0 or rate < 10.0  # textured rain bright enough to alarm
 
 
 def test_one_cast_for_many_image_paths_equals_each_path_cast_alone():
@@ -136,3 +162,60 @@ def test_radar_class_of_reads_the_material_table():
     out = radar_class_of(material)
     assert out.dtype == np.uint8
     assert out.tolist() == [int(c) for c in expected]
+
+
+def test_compiled_specular_points_equal_the_numpy_reference_bit_for_bit():
+    # the ground, vertical faces one- and two-sided, bounded and not, tilted (a jersey barrier's faces);
+    # sensors and targets on both sides, specular points inside and beyond the faces' extents
+    rng = np.random.default_rng(4)
+    p = 12
+    vertical = np.column_stack([rng.normal(size=(p, 2)), 0.3 * rng.normal(size=p)])
+    normal = np.where((np.arange(p) == 0)[:, None], [0.0, 0.0, 1.0], vertical)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    start = rng.uniform(-30.0, 30.0, (p, 2))
+    end = start + rng.uniform(-40.0, 40.0, (p, 2))
+    point = np.column_stack([start, np.zeros(p)])
+    planes = Planes(
+        point=point,
+        normal=normal,
+        is_ground=np.arange(p) == 0,
+        bounded=np.arange(p) % 3 != 0,
+        start=start,
+        end=end,
+        height_m=np.where(np.arange(p) == 0, np.inf, rng.uniform(0.5, 3.0, p)),
+        bottom_m=rng.uniform(-0.5, 0.5, p),
+        one_sided=np.arange(p) % 2 == 1,
+        loss_db=np.full(p, 3.0),
+        probability=np.full(p, 0.5),
+    )
+    for sensor in (np.array([0.3, -1.0, 1.2]), np.array([-12.0, 20.0, 0.4])):
+        plane = rng.integers(0, p, 20000)
+        target = rng.uniform(-50.0, 50.0, (20000, 3)) * [1.0, 1.0, 0.05] + [0.0, 0.0, 1.0]
+        compiled = specular_points(planes, plane, sensor, target)
+        reference = specular_points_numpy(planes, plane, sensor, target)
+        assert 0.05 < reference.ok.mean() < 0.95  # paths both found and refused
+        for got, want in zip(compiled, reference, strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_the_casters_kept_swept_spheres_equal_fresh_ones_and_cast_the_same_hits():
+    # the radars' fan and occlusion casts of a frame share their time span: the caster keeps its swept
+    # spheres; a cast through the kept spheres hits exactly what a fresh caster's cast hits
+    car = actor(box((4.0, 1.8, 1.4), centre=(0.0, 0.0, 0.7)), 1, (20.0, 0.0, 0.0), (10.0, 0.0, 0.0), 0.0, 0.3)
+    world = scene(SceneObject(ground()), car)
+    warm = make_caster(world, "embree")
+    rng = np.random.default_rng(2)
+    d = np.column_stack([np.ones(500), rng.uniform(-0.2, 0.2, 500), rng.uniform(-0.1, 0.0, 500)])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o, t = np.tile([0.0, 0.0, 1.0], (500, 1)), np.where(np.arange(500) < 250, 0.1, 0.15)
+    first = warm.cast(o, d, t, 80.0)
+    again = warm.cast(o, d, t, 80.0)  # its spheres from the first cast
+    fresh = make_caster(world, "embree").cast(o, d, t, 80.0)
+    assert np.isin(1, first.object_index)  # some rays hit the car
+    for name in ("distance_m", "object_index", "triangle_index", "normal", "cos_incidence"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name), err_msg=name)
+        np.testing.assert_array_equal(getattr(first, name), getattr(fresh, name), err_msg=name)
+    kept = warm._sweep([0], 0.1, 0.15)
+    for a, b in zip(kept, make_caster(world, "embree")._sweep([0], 0.1, 0.15), strict=True):
+        np.testing.assert_array_equal(a, b)
+        assert not a.flags.writeable
