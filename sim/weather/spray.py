@@ -16,19 +16,26 @@ On the beams (`plume_returns`), Monte Carlo droplets: the plume is a cloud of dr
 number density is c / (rho_p pi D^3 / 6); a droplet at range r intercepts f = (D / D_beam(r))^2 of the beam
 (as the rain drops of sim.weather.particles) and removes Q f of it. A beam's crossing of the wedge is cut
 into cells; the expected optical depth of a cell, tau = integral alpha dl, is computed analytically
-(`segment_depth`), and the number of droplets in it is drawn, Poisson with mean tau / (Q f), so the drawn
-depth x has the mean tau and the variance Q f tau. The hard target behind loses exp(-2 sum x). Single
-droplets (f ~ 1e-5) are never detectable one by one: what a beam sees is the cloud's soft-target echo
-(Hahner et al. 2021, sim.weather.fog) from the droplets drawn within one pulse length of its entry into
-the plume (`cloud_echo`), with the near-field coupling eta of every atmospheric return. A thick cloud
-reaches an intensity of pi / (2 S) = 0.024 for spray: above DoGFlow's 0.008, as on real sensors. The
-droplets are drawn per frame (lidar stream 3), so spray returns do not persist point by point between
-frames.
+(`segment_depth`). Single droplets (f ~ 1e-5) are never detectable one by one: what a beam sees is the
+cloud's soft-target echo (Hahner et al. 2021, sim.weather.fog) from the droplets within one pulse length
+of its entry into the plume (the echo cell, `cloud_echo`), with the near-field coupling eta of every
+atmospheric return. The droplets of an echo cell are drawn (a Poisson count with the mean tau / (Q f))
+wherever their echo can reach the detection floor; the rest of a beam's droplets, in all plumes, only
+dim its hard target, and are drawn as one Poisson count per beam with the same mean and variance as the
+cell-by-cell counts (`plume_returns`). The hard target behind loses exp(-2 x) with x the drawn depth. A
+thick cloud reaches an intensity of pi / (2 S) = 0.024 for spray: above DoGFlow's 0.008, as on real
+sensors. The droplets are drawn per frame (lidar stream 3), so spray returns do not persist point by
+point between frames.
 
-The per-beam geometry (crossings, cells, depths, echo lookups) runs in the numba kernels of
-sim.weather.spray_kernel, which repeat this module's float operations in the same order (bit-identical);
-the numpy functions here are their reference (`compiled=False`, or USE_COMPILED = False). The droplet
-draws are numpy's in both, from the same Generator in the same order.
+Two bounded cuts, each below the truncation of the tracks' 5 sigma band (< e^-12 of the mass): a cell
+entirely beyond TRACK_TAIL_SIGMAS of a track gets none of its depth, and an echo cell is not drawn where
+the Chernoff bound of its count reaching the floor is below ECHO_SKIP_PROBABILITY (1e-9 per cell; its
+expected depth still dims the hard target).
+
+The per-beam geometry (crossings, cells, depths) runs in the numba kernel spray_kernel.plume_crossings,
+which repeats `_crossings_numpy`'s float operations in the same order (bit-identical); the numpy
+functions here are its reference (`compiled=False`, or USE_COMPILED = False). The draws are numpy's in
+both, from the same Generator in the same order.
 """
 
 from __future__ import annotations
@@ -58,9 +65,11 @@ from sim.weather.surface import HEAVY_VEHICLES, LIGHT_VEHICLES, PlumeSpecies
 Array = np.ndarray
 
 USE_COMPILED = True  # plume_returns' default path: the numba kernels (sim.weather.spray_kernel), else numpy
-QUADRATURE_SPLITS = 3  # cells of a beam's path through a wedge (uniform in sigma_y) without an echo
+QUADRATURE_SPLITS = 3  # cells (uniform in sigma_y) of a hard-target beam's path through a wedge
 BLOCK_ROWS = 8192  # rows per block of the cell integrals
 EXTINCTION_EFFICIENCY = 2.0  # Q_ext of a droplet, as PlumeSpecies.extinction_per_kg
+TRACK_TAIL_SIGMAS = 5.0  # a cell entirely beyond this many sigma_y of a track gets none of its depth
+ECHO_SKIP_PROBABILITY = 1e-9  # an echo cell is not drawn if its echo reaches the floor less often than this
 
 
 @dataclass(frozen=True)
@@ -157,90 +166,245 @@ def plume_returns(
 ) -> Particles:
     """Monte Carlo droplets of the plumes on every beam in front of its hard target (limit_m (N,)).
 
-    Per vehicle and species (its tracks share rear, height, speed), the rays move into the body frame at
-    their own times; the part [t0, t1] of a beam inside the wedge (and the tracks' 5 sigma band) is exact
-    (`wedge_interval`). A beam with a hard target gets QUADRATURE_SPLITS cells uniform in sigma_y over its
-    crossing; a beam entering within spray_echo_range_m gets an echo cell, one pulse length from its entry,
-    and the rest behind it. Each cell's droplets are drawn (`droplet_depth`): a Poisson count with the
-    cell's expected number, each droplet removing Q f of the beam. The hard target loses exp(-2 sum of the
-    drawn depths); the echo is the cloud echo of the drawn echo cell (`cloud_echo`). Draws: per vehicle
-    (ascending index) and species kind, the far beams' cells, the near beams' echo cells, then the rest.
-    compiled (default USE_COMPILED): the crossings, cells, depths and echo lookups by the numba kernels of
-    sim.weather.spray_kernel, bit-identical to the numpy reference path (False); the draws are numpy's.
+    Per vehicle and species (its tracks share rear, height, speed), the beam crossings (`Crossings`, by
+    `_crossings_numpy` or the compiled spray_kernel.plume_crossings): the part [t0, t1] of a beam inside
+    the wedge (and the tracks' 5 sigma band) is exact (`wedge_interval`); a beam entering within
+    spray_echo_range_m gets an echo cell one pulse length from its entry, and a beam with a hard target
+    the rest of its crossing in cells uniform in sigma_y (QUADRATURE_SPLITS cells in all). Draws, from rng
+    in this order:
+      1. the droplet count of every echo cell whose echo can reach the detection floor (`_echo_drawn`),
+         Poisson with the mean tau_c / (Q f); its echo is the cloud echo of that drawn depth (`cloud_echo`);
+      2. per hard-target beam, one Poisson count for the rest of its droplets in all plumes (the cells
+         behind the echo cells, and echo cells not drawn): with L the sum of their expected depths and
+         V the sum of Q f tau over them, N ~ Poisson(L^2 / V) droplets of depth V / L each, so the drawn
+         depth has the mean L and the variance V of independent cell-by-cell Poisson counts.
+    The hard target loses exp(-2 (drawn echo cells + rest)): one depth-only particle per beam, at its
+    nearest plume entry. compiled (default USE_COMPILED): the crossings by the numba kernel, bit-identical
+    to the numpy reference (False); the draws are the same.
     """
     compiled = USE_COMPILED if compiled is None else compiled
     s, model = weather.surface, weather.model
-    parts: list[Particles] = []
     if not tracks or len(rays) == 0:
-        return Particles.concatenate(parts)
+        return Particles.concatenate([])
     times, group = time_groups(rays.times_s)
     thr = detection_threshold(spec)
     floor = min_candidate_ratio(spec, model)
     finite = np.isfinite(limit_m)
     reach_m = np.minimum(limit_m, spec.max_range_m)  # a beam without a hard target ends at max range
-    world = BodyRays.of(rays.origins_m, rays.directions)
+    columns = np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T, np.float64)
+    found: list[tuple[int, PlumeSpecies, Crossings]] = []
     for index in sorted({i for i, _ in tracks}):
         motion = scene.objects[index].motion
         assert motion is not None
         poses = PosesAt.of(motion, times)
-        body = None if compiled else world.to_body(poses, group)
         for kind in sorted({p.species.kind for i, p in tracks if i == index}):
             plume = [p for i, p in tracks if i == index and p.species.kind == kind]
-            first, species = plume[0], plume[0].species
-            if compiled:
-                rows, a, b, columns = spray_kernel.crossings(
-                    world.x, world.y, world.z, world.dx, world.dy, world.dz, group, poses.cos, poses.sin,
-                    np.ascontiguousarray(poses.centre, np.float64), _wedge_constants(plume),
-                    float(model.overlap_start_m), reach_m, finite, float(s.spray_echo_range_m),
-                )  # fmt: skip
-                on = BodyRays(*columns)
-            else:
-                assert body is not None
-                t0, t1 = wedge_interval(plume, body, model.overlap_start_m, reach_m)
-                rows = np.flatnonzero(t1 > t0)
-                rows = rows[finite[rows] | (t0[rows] < s.spray_echo_range_m)]  # a sky beam can only echo
-                on = body.take(rows)
-                a, b = t0[rows], t1[rows]
-            if len(rows) == 0:
-                continue
-            near: Array = a < s.spray_echo_range_m
-            depth = np.zeros(len(rows))
-            expected = np.zeros(len(rows))
-            # beams with a hard target: the expected depth of the whole crossing in QUADRATURE_SPLITS cells
-            hard = np.flatnonzero(finite[rows])
-            hit = on.take(hard)
-            edges = split_uniform_in_sigma(first, hit, a[hard], b[hard], QUADRATURE_SPLITS, compiled)
-            tau = segment_depth(plume, hit, edges, compiled)
-            expected[hard] = tau.sum(axis=1)
-            far = ~near[hard]
-            depth[hard[far]] = droplet_depth(spec, species, edges[far], tau[far], rng, compiled).sum(axis=1)
-            # beams that can echo: the cloud within one pulse length of the entry, then the rest
-            near = np.flatnonzero(near)
-            an, bn = a[near], b[near]
-            cell = np.column_stack([an, np.minimum(bn, an + model.pulse_length_m)])
-            cell_tau = segment_depth(plume, on.take(near), cell, compiled)[:, 0]
-            drawn = droplet_depth(spec, species, cell, cell_tau[:, None], rng, compiled)[:, 0]
-            rest = np.maximum(expected[near] - cell_tau, 0.0)[:, None]
-            behind = np.column_stack([cell[:, 1], bn])
-            depth[near] = drawn + droplet_depth(spec, species, behind, rest, rng, compiled)[:, 0]
-            z = np.zeros(len(hard))
-            parts.append(_particles(rows[hard], a[hard], depth[hard], z, z, 0, -1))
-            # the echo of a cell is at most eta (pi / S) x / t0^2: compute it where that reaches the floor
-            coupling = model.near_field_coupling * math.pi / species.lidar_ratio_sr / thr
-            echo = np.flatnonzero(coupling * drawn / an**2 >= floor)
-            near, cell, drawn = near[echo], cell[echo], drawn[echo]
-            power, range_m = cloud_echo(
-                model, species, s.spray_echo_range_m, cell, drawn, alpha_per_m, compiled
+            species = plume[0].species
+            find = _crossings_compiled if compiled else _crossings_numpy
+            floor_depth = floor_depth_of(spec, model, species)
+            c = find(
+                spec, model, plume, columns, poses, group, reach_m, finite, s.spray_echo_range_m, floor_depth
             )
-            power *= model.near_field_coupling / thr
-            ok = np.flatnonzero(power >= floor)
-            intensity = power[ok] * range_m[ok] ** 2 * thr / model.near_field_coupling
-            parts.append(
-                _particles(
-                    rows[near][ok], range_m[ok], np.zeros(len(ok)), power[ok], intensity, species.kind, index
-                )
-            )
+            if len(c.rows):
+                found.append((index, species, c))
+    if not found:
+        return Particles.concatenate([])
+    echo_cells = [c.cell_depth[c.echo] / c.cell_q[c.echo] for _, _, c in found]
+    counts = np.split(rng.poisson(np.concatenate(echo_cells)), np.cumsum([len(e) for e in echo_cells])[:-1])
+    parts: list[Particles] = []
+    rest_rows, rest, rest_var, echo_rows, echo_depth = [], [], [], [], []
+    for (index, species, c), count in zip(found, counts, strict=True):
+        drawn = count * c.cell_q[c.echo]
+        hard = finite[c.rows]
+        undrawn = np.where(c.echo, 0.0, c.cell_depth)[hard]  # an echo cell not drawn joins the rest
+        rest_rows.append(c.rows[hard])
+        rest.append(c.depth[hard] + undrawn)
+        rest_var.append(c.depth_var[hard] + c.cell_q[hard] * undrawn)
+        echoed = np.flatnonzero(c.echo)
+        echo_rows.append(c.rows[echoed])
+        echo_depth.append(np.where(hard[echoed], drawn, 0.0))
+        # the echoes of the drawn cells
+        an, cell = c.entry_m[echoed], np.column_stack([c.entry_m[echoed], c.cell_end_m[echoed]])
+        loud = np.flatnonzero(drawn >= floor_depth_of(spec, model, species) * an**2)
+        power, range_m = cloud_echo(
+            model, species, s.spray_echo_range_m, cell[loud], drawn[loud], alpha_per_m, compiled
+        )
+        power *= model.near_field_coupling / thr
+        ok = np.flatnonzero(power >= floor)
+        intensity = power[ok] * range_m[ok] ** 2 * thr / model.near_field_coupling
+        z = np.zeros(len(ok))
+        rows = c.rows[echoed[loud[ok]]]
+        parts.append(_particles(rows, range_m[ok], z, power[ok], intensity, species.kind, index))
+    n = len(rays)
+    hard_rows = np.concatenate(rest_rows)
+    mean = np.bincount(hard_rows, weights=np.concatenate(rest), minlength=n)
+    var = np.bincount(hard_rows, weights=np.concatenate(rest_var), minlength=n)
+    depth = np.bincount(np.concatenate(echo_rows), weights=np.concatenate(echo_depth), minlength=n)
+    beams = np.flatnonzero(np.bincount(hard_rows, minlength=n))
+    drawn_rest = np.zeros(len(beams))
+    some = np.flatnonzero(var[beams] > 0)
+    m, v = mean[beams[some]], var[beams[some]]
+    drawn_rest[some] = rng.poisson(m * m / v) * (v / m)
+    entry = np.full(n, np.inf)
+    np.minimum.at(entry, hard_rows, np.concatenate([c.entry_m[finite[c.rows]] for _, _, c in found]))
+    z = np.zeros(len(beams))
+    parts.insert(0, _particles(beams, entry[beams], depth[beams] + drawn_rest, z, z, 0, -1))
     return Particles.concatenate(parts)
+
+
+def floor_depth_of(spec: LidarSpec, model: WeatherModel, species: PlumeSpecies) -> float:
+    """x_min / t0^2: a cell's echo is at most eta (pi / S) x / t0^2 (units of P_threshold), so it can reach
+    the detection floor only if its drawn depth x is at least this times t0^2."""
+    return (
+        min_candidate_ratio(spec, model)
+        * detection_threshold(spec)
+        * species.lidar_ratio_sr
+        / (model.near_field_coupling * math.pi)
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Crossings:
+    """R beam crossings of one vehicle's plume (one species): rows (R,) the beams; entry_m (R,) t0;
+    cell_end_m, cell_depth, cell_q (R,): the echo cell [t0, end], its expected one-way optical depth and
+    its droplets' Q f (beams entering within the echo range, else t0, 0, 0); echo (R,): whether the echo
+    cell's droplets are drawn (`_echo_drawn`); depth, depth_var (R,): the expected depth of the rest of
+    the crossing (behind the echo cell, or all of it) and the sum of Q f tau over its cells (beams with a
+    hard target, else 0). A crossing is kept where its beam has a hard target or its echo is drawn."""
+
+    rows: Array
+    entry_m: Array
+    depth: Array
+    depth_var: Array
+    cell_end_m: Array
+    cell_depth: Array
+    cell_q: Array
+    echo: Array
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+
+def _echo_drawn(cell_depth: Array, cell_q: Array, entry_m: Array, floor_depth: float) -> Array:
+    """Whether an echo cell's droplets are drawn: unless the Chernoff bound of the Poisson count N (mean
+    lam = tau_c / (Q f)) reaching the n = floor_depth t0^2 / (Q f) droplets whose echo would reach the
+    floor, P(N >= n) <= exp(n - lam - n ln(n / lam)) for n > lam, is below ECHO_SKIP_PROBABILITY."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = cell_depth / cell_q
+        n = floor_depth * entry_m**2 / cell_q
+        bound = n - lam - n * np.log(n / lam)
+    return (lam > 0) & ((n <= lam) | (bound >= math.log(ECHO_SKIP_PROBABILITY)))
+
+
+def _scalars(model: WeatherModel, plume: list[TrackPlume], echo_m: float, floor_depth: float) -> Array:
+    p = plume[0]
+    return np.array(
+        [
+            p.species.extinction_per_kg() * p.mass_per_m_kg / p.height_m,
+            model.overlap_start_m,
+            echo_m,
+            model.pulse_length_m,
+            floor_depth,
+            math.log(ECHO_SKIP_PROBABILITY),
+            TRACK_TAIL_SIGMAS,
+            QUADRATURE_SPLITS,
+        ]
+    )
+
+
+def _crossings_compiled(
+    spec: LidarSpec,
+    model: WeatherModel,
+    plume: list[TrackPlume],
+    columns: Array,
+    poses: PosesAt,
+    group: Array,
+    reach_m: Array,
+    finite: Array,
+    echo_m: float,
+    floor_depth: float,
+) -> Crossings:
+    """`Crossings` by spray_kernel.plume_crossings (columns (6, B): the world beams' x, y, z, dx, dy, dz)."""
+    p = plume[0]
+    beam = np.array(
+        [spec.aperture_m, spec.beam_divergence_mrad, p.species.diameter_mm * 1e-3, EXTINCTION_EFFICIENCY]
+    )
+    return Crossings(
+        *spray_kernel.plume_crossings(
+            columns,
+            group,
+            poses.cos,
+            poses.sin,
+            np.ascontiguousarray(poses.centre, np.float64),
+            _wedge_constants(plume),
+            np.array(_spread_constants(p)),
+            np.array([q.track_y_m for q in plume], np.float64),
+            beam,
+            _scalars(model, plume, echo_m, floor_depth),
+            reach_m,
+            finite,
+        )
+    )
+
+
+def _crossings_numpy(
+    spec: LidarSpec,
+    model: WeatherModel,
+    plume: list[TrackPlume],
+    columns: Array,
+    poses: PosesAt,
+    group: Array,
+    reach_m: Array,
+    finite: Array,
+    echo_m: float,
+    floor_depth: float,
+) -> Crossings:
+    """`Crossings` in whole-array numpy steps: the reference of spray_kernel.plume_crossings."""
+    body = BodyRays(*columns).to_body(poses, group)
+    t0, t1 = wedge_interval(plume, body, model.overlap_start_m, reach_m)
+    rows = np.flatnonzero(t1 > t0)
+    rows = rows[finite[rows] | (t0[rows] < echo_m)]  # a sky beam can only echo
+    on, a, b = body.take(rows), t0[rows], t1[rows]
+    near = np.flatnonzero(a < echo_m)
+    cell_end, cell_depth, cell_q = a.copy(), np.zeros(len(rows)), np.zeros(len(rows))
+    cell_end[near] = np.minimum(b[near], a[near] + model.pulse_length_m)
+    cell_depth[near] = segment_depth(plume, on.take(near), np.column_stack([a[near], cell_end[near]]))[:, 0]
+    cell_q[near] = droplet_q(spec, plume[0].species, 0.5 * (cell_end[near] + a[near]))
+    echo = np.zeros(len(rows), bool)
+    echo[near] = _echo_drawn(cell_depth[near], cell_q[near], a[near], floor_depth)
+    depth, depth_var = np.zeros(len(rows)), np.zeros(len(rows))
+    start = np.where(a < echo_m, cell_end, a)  # the rest behind the echo cell, or the whole crossing
+    for hard, cells in (
+        (
+            np.flatnonzero(finite[rows] & (a < echo_m)),
+            QUADRATURE_SPLITS - 1,
+        ),
+        (np.flatnonzero(finite[rows] & (a >= echo_m)), QUADRATURE_SPLITS),
+    ):
+        hit = on.take(hard)
+        edges = split_uniform_in_sigma(plume[0], hit, start[hard], b[hard], cells)
+        tau = segment_depth(plume, hit, edges)
+        depth[hard] = tau.sum(axis=1)
+        q = droplet_q(spec, plume[0].species, 0.5 * (edges[:, 1:] + edges[:, :-1]))
+        depth_var[hard] = (q * tau).sum(axis=1)
+    keep = finite[rows] | echo
+    return Crossings(
+        rows[keep],
+        a[keep],
+        depth[keep],
+        depth_var[keep],
+        cell_end[keep],
+        cell_depth[keep],
+        cell_q[keep],
+        echo[keep],
+    )
+
+
+def droplet_q(spec: LidarSpec, species: PlumeSpecies, range_m: Array) -> Array:
+    """Q f of one droplet at range_m: it intercepts f = min(a / A_b(r), 1) of the beam (a its
+    cross-section, A_b the beam's) and removes Q f of it."""
+    f = np.minimum((species.diameter_mm * 1e-3 / beam_diameter_m(spec, range_m)) ** 2, 1.0)
+    return EXTINCTION_EFFICIENCY * f
 
 
 @dataclass(frozen=True, eq=False)
@@ -329,14 +493,10 @@ def _spread_constants(p: TrackPlume) -> tuple[float, float, float, float]:
     return p.rear_x_m, p.speed_mps, p.sigma0_m**2, 2.0 * p.diffusivity_m2_s
 
 
-def split_uniform_in_sigma(
-    p: TrackPlume, rays: BodyRays, t0: Array, t1: Array, cells: int, compiled: bool = True
-) -> Array:
+def split_uniform_in_sigma(p: TrackPlume, rays: BodyRays, t0: Array, t1: Array, cells: int) -> Array:
     """(B, cells + 1) edges between t0 and t1 (B,) with sigma_y uniform across them: sigma^2 is linear in
     the age and the age in t, so t_k - t0 is proportional to sigma_k^2 - sigma_0^2 (uniform t if the age
-    does not change along the beam). compiled: spray_kernel.cell_edges (the same floats), else numpy."""
-    if compiled:
-        return spray_kernel.cell_edges(rays.x, rays.dx, t0, t1, *_spread_constants(p), cells)
+    does not change along the beam)."""
     sa = p.sigma_y_m(np.clip((p.rear_x_m - (rays.x + t0 * rays.dx)) / p.speed_mps, 0.0, None))
     sb = p.sigma_y_m(np.clip((p.rear_x_m - (rays.x + t1 * rays.dx)) / p.speed_mps, 0.0, None))
     k = np.arange(cells + 1)[None, :] / cells
@@ -344,24 +504,13 @@ def split_uniform_in_sigma(
     return t0[:, None] + (t1 - t0)[:, None] * w
 
 
-def segment_depth(plume: list[TrackPlume], rays: BodyRays, edges: Array, compiled: bool = True) -> Array:
+def segment_depth(plume: list[TrackPlume], rays: BodyRays, edges: Array) -> Array:
     """(B, C) expected one-way optical depth of the plume's tracks on the beam cells between edges (B, C+1)
-    (all inside the wedge); `_segment_depth`, in blocks of rows that keep its temporaries in cache.
-    compiled: spray_kernel.segment_depth, the same floats (numpy's exp between its two passes)."""
+    (all inside the wedge); `_segment_depth`, in blocks of rows that keep its temporaries in cache."""
     out = np.empty((len(edges), edges.shape[1] - 1))
-    p = plume[0]
-    tracks = np.array([q.track_y_m for q in plume], np.float64)
-    scale = p.species.extinction_per_kg() * p.mass_per_m_kg / p.height_m
     for i in range(0, len(edges), BLOCK_ROWS):
         j = slice(i, i + BLOCK_ROWS)
-        x, y, dx, dy, e = rays.x[j], rays.y[j], rays.dx[j], rays.dy[j], np.ascontiguousarray(edges[j])
-        if compiled:
-            u, exponent, *rest = spray_kernel.cdf_arguments(
-                x, y, dx, dy, e, *_spread_constants(p), tracks, scale
-            )
-            out[j] = spray_kernel.segment_depth(u, np.exp(exponent, out=exponent), *rest)
-        else:
-            out[j] = _segment_depth(plume, x, y, dx, dy, e)
+        out[j] = _segment_depth(plume, rays.x[j], rays.y[j], rays.dx[j], rays.dy[j], edges[j])
     return out
 
 
@@ -372,7 +521,9 @@ def _segment_depth(plume: list[TrackPlume], x: Array, y0: Array, dx: Array, dy: 
         kappa = 2 sigma_m / (sigma_a + sigma_b),
 
     exact for a beam across the track (sigma constant) and for one along it (the integral of 1 / sigma(s)
-    is 2 dt / (sigma_a + sigma_b)); alpha = extinction_per_kg (m' / H) phi."""
+    is 2 dt / (sigma_a + sigma_b)); alpha = extinction_per_kg (m' / H) phi. A cell beyond TRACK_TAIL_SIGMAS
+    of a track on one side (both |u| > 5) gets nothing of it: its mean phi is < phi(5) = 1.5e-6, e^-12.5
+    of the peak, the truncation of the tracks' 5 sigma band (`wedge_interval`)."""
     p = plume[0]
     ages = np.clip((p.rear_x_m - (x[:, None] + edges * dx[:, None])) / p.speed_mps, 0.0, None)
     sigma = p.sigma_y_m(ages)
@@ -380,52 +531,38 @@ def _segment_depth(plume: list[TrackPlume], x: Array, y0: Array, dx: Array, dy: 
     dt = edges[:, 1:] - edges[:, :-1]
     kappa = 2.0 * sigma_m / (sigma[:, 1:] + sigma[:, :-1])
     y = y0[:, None] + edges * dy[:, None]
+    inv = 1.0 / sigma_m
+    du = (y[:, 1:] - y[:, :-1]) * inv
+    du[np.abs(du) < 1e-9] = 1e-9  # a beam along the track: the mean is phi(u_a)
+    weight = dt * inv / du  # (Phi(u_b) - Phi(u_a)) weight = mean phi over the cell, times dt / sigma_m
     lateral = np.zeros_like(dt)
     for q in plume:
-        ua = (y[:, :-1] - q.track_y_m) / sigma_m
-        du = (y[:, 1:] - y[:, :-1]) / sigma_m
-        du[np.abs(du) < 1e-9] = 1e-9  # a beam along the track: the mean is phi(u_a) (to 1e-7)
-        mean_phi = (normal_cdf(ua + du) - normal_cdf(ua)) / du
-        lateral += mean_phi * dt / sigma_m
+        ua = (y[:, :-1] - q.track_y_m) * inv
+        ub = ua + du
+        beyond = np.minimum(ua, ub) > TRACK_TAIL_SIGMAS
+        beyond |= np.maximum(ua, ub) < -TRACK_TAIL_SIGMAS
+        lateral += np.where(beyond, 0.0, (normal_cdf(ub) - normal_cdf(ua)) * weight)
     return p.species.extinction_per_kg() * p.mass_per_m_kg / p.height_m * kappa * lateral
 
 
 def normal_cdf(u: Array) -> Array:
-    """Phi(u) by Abramowitz & Stegun 7.1.26 (|error| < 1.5e-7 on erf, a smooth error, so differences of
-    nearby values keep their precision), one exp instead of scipy's ndtr (4x slower here)."""
-    x = np.abs(u) * (1.0 / math.sqrt(2.0))
-    t = 1.0 / (1.0 + 0.3275911 * x)
-    poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))))
-    tail = 0.5 * poly * np.exp(-x * x)
-    return np.where(u < 0, tail, 1.0 - tail)
-
-
-def droplet_depth(
-    spec: LidarSpec,
-    species: PlumeSpecies,
-    edges: Array,
-    tau: Array,
-    rng: np.random.Generator,
-    compiled: bool = True,
-) -> Array:
-    """(B, C) optical depth of the droplets drawn in each beam cell: a droplet of cross-section a at range r
-    intercepts f = min(a / A_b(r), 1) of the beam (A_b at the cell's middle) and removes Q f; the count is
-    Poisson with mean tau / (Q f), so the drawn depth has the mean tau and the variance Q f tau. compiled:
-    the means by spray_kernel.droplet_means (the same floats); the draw is numpy's either way."""
-    if compiled:
-        count, per = spray_kernel.droplet_means(
-            edges,
-            tau,
-            spec.aperture_m,
-            spec.beam_divergence_mrad,
-            species.diameter_mm * 1e-3,
-            EXTINCTION_EFFICIENCY,
-        )
-        return rng.poisson(count) * per
-    r = 0.5 * (edges[:, 1:] + edges[:, :-1])
-    f = np.minimum((species.diameter_mm * 1e-3 / beam_diameter_m(spec, r)) ** 2, 1.0)
-    per_droplet = EXTINCTION_EFFICIENCY * f
-    return rng.poisson(tau / per_droplet) * per_droplet
+    """Phi(u) by cubic Hermite interpolation of the normal tail Q(|u|) and its slope -phi, tabulated every
+    h = 1/64 sigma to 8.5 sigma (spray_kernel.TAIL; error < h^4 max|d4Q/dx4| / 384 = 6e-11, and smooth, so
+    differences of nearby values keep their precision). No exp: spray_kernel._cdf, the same operations,
+    gives the same floats."""
+    k = spray_kernel
+    pos = np.minimum(np.abs(u) * (1.0 / k.TAIL_STEP), float(k.LAST))
+    i = np.minimum(pos.astype(np.int64), k.LAST - 1)
+    t = pos - i
+    t2 = t * t
+    t3 = t2 * t
+    q = (
+        k.TAIL[i] * (2.0 * t3 - 3.0 * t2 + 1.0)
+        + k.TAIL_SLOPE[i] * (t3 - 2.0 * t2 + t)
+        + k.TAIL[i + 1] * (3.0 * t2 - 2.0 * t3)
+        + k.TAIL_SLOPE[i + 1] * (t3 - t2)
+    )
+    return np.where(u < 0, q, 1.0 - q)
 
 
 def cloud_echo(

@@ -1,17 +1,14 @@
 """Compiled (numba) beam-plume crossing work of sim.weather.spray, bit-identical to its numpy reference.
 
-Each kernel repeats the reference's float operations in the reference's order (no fastmath, so no
-reassociation or fused multiply-add), so nothing but the bookkeeping changes:
-  - `crossings`: the beams into a vehicle's body frame, their wedge interval and the rows that cross it
-    (BodyRays.to_body + wedge_interval + the row selection of plume_returns), in one pass that drops a beam
-    at the first wedge condition it fails;
-  - `cell_edges`: split_uniform_in_sigma;
-  - `cdf_arguments` and `segment_depth`: _segment_depth in two passes around numpy's exp. The normal CDF
-    needs exp(-x^2), and numba's exp (the C library's) differs from numpy's (SIMD) in the last bit for a
-    few % of arguments, so the exponents are computed here, exponentiated by numpy, and used here;
-  - `droplet_means`: droplet_depth up to its Poisson draw;
-  - `bilinear`: _bilinear.
-The random draws stay in numpy (sim.weather.spray), in the reference's order from the same Generator.
+`plume_crossings` does, in one pass over the beams of a sweep, what the numpy reference
+sim.weather.spray._crossings_numpy does in whole-array steps for one vehicle's plume: the beams into the
+vehicle's body frame, their wedge interval (a beam leaves at the first wedge condition it fails), the
+echo cell's expected depth and whether its droplets are drawn, and the expected depth of the rest of a
+hard-target beam's crossing in cells uniform in sigma_y. It repeats the reference's float operations in
+the same order (no fastmath: no reassociation or fused multiply-add), and the normal CDF is a table
+interpolation without exp (`TAIL`, spray.normal_cdf), so no library function can differ in the last bit
+(the one log, of the echo decision's Chernoff bound, decides a comparison with ln 1e-9). `bilinear` is
+spray._bilinear. The random draws stay in numpy (sim.weather.spray), from one Generator for both paths.
 """
 
 from __future__ import annotations
@@ -23,31 +20,96 @@ import numpy as np
 
 Array = np.ndarray
 
-INV_SQRT2 = 1.0 / math.sqrt(2.0)  # as normal_cdf's np.abs(u) * (1.0 / math.sqrt(2.0))
+TAIL_STEP = 1.0 / 64.0  # grid step of the normal tail table (in sigma)
+TAIL_END = 8.5  # the table's end: Q(8.5) = 9.5e-18
+_GRID = np.arange(round(TAIL_END / TAIL_STEP) + 1) * TAIL_STEP
+TAIL = np.array([0.5 * math.erfc(g / math.sqrt(2.0)) for g in _GRID])  # Q(x) = 1 - Phi(x)
+TAIL_SLOPE = -TAIL_STEP * np.exp(-0.5 * _GRID**2) / math.sqrt(2.0 * math.pi)  # h Q'(x) = -h phi(x)
+LAST = len(_GRID) - 1
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _cdf(u: float) -> float:
+    """spray.normal_cdf of one u: the same floats (no exp, so no library differences)."""
+    pos = min(abs(u) * (1.0 / TAIL_STEP), float(LAST))
+    i = min(int(pos), LAST - 1)
+    t = pos - i
+    t2 = t * t
+    t3 = t2 * t
+    q = (
+        TAIL[i] * (2.0 * t3 - 3.0 * t2 + 1.0)
+        + TAIL_SLOPE[i] * (t3 - 2.0 * t2 + t)
+        + TAIL[i + 1] * (3.0 * t2 - 2.0 * t3)
+        + TAIL_SLOPE[i + 1] * (t3 - t2)
+    )
+    return q if u < 0 else 1.0 - q
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _cell_depth(
+    x: float,
+    y: float,
+    dx: float,
+    dy: float,
+    e0: float,
+    e1: float,
+    spread: Array,
+    tracks: Array,
+    scale: float,
+    tail: float,
+) -> float:
+    """spray._segment_depth of one cell [e0, e1] of one body-frame beam (spread: x_r, v, sigma_0^2, 2 K)."""
+    rear, v, s0_sq, two_k = spread[0], spread[1], spread[2], spread[3]
+    age0 = max((rear - (x + e0 * dx)) / v, 0.0)
+    age1 = max((rear - (x + e1 * dx)) / v, 0.0)
+    sa = math.sqrt(s0_sq + two_k * age0)
+    sb = math.sqrt(s0_sq + two_k * age1)
+    sm = math.sqrt(s0_sq + two_k * (0.5 * (age1 + age0)))
+    dt = e1 - e0
+    y0, y1 = y + e0 * dy, y + e1 * dy
+    inv = 1.0 / sm
+    du = (y1 - y0) * inv
+    du = 1e-9 if abs(du) < 1e-9 else du
+    weight = dt * inv / du
+    lateral = 0.0
+    for q in range(len(tracks)):
+        ua = (y0 - tracks[q]) * inv
+        ub = ua + du
+        if (ua > tail and ub > tail) or (ua < -tail and ub < -tail):
+            continue  # the cell lies beyond `tail` sigma of this track (spray.TRACK_TAIL_SIGMAS)
+        lateral += (_cdf(ub) - _cdf(ua)) * weight
+    return scale * (2.0 * sm / (sb + sa)) * lateral
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _droplet_q(r: float, beam: Array) -> float:
+    """Q f of one droplet at range r (beam: aperture m, divergence mrad, droplet diameter m, Q)."""
+    ratio = beam[2] / (beam[0] + r * beam[1] * 1e-3)
+    return beam[3] * min(ratio * ratio, 1.0)
 
 
 @numba.njit(cache=True, error_model="numpy")
-def crossings(
-    x: Array,
-    y: Array,
-    z: Array,
-    dx: Array,
-    dy: Array,
-    dz: Array,
+def plume_crossings(
+    columns: Array,
     group: Array,
     cos: Array,
     sin: Array,
     centre: Array,
     wedge: Array,
-    t_lo: float,
-    t_hi: Array,
+    spread: Array,
+    tracks: Array,
+    beam: Array,
+    scalars: Array,
+    reach: Array,
     finite: Array,
-    echo_m: float,
-) -> tuple[Array, Array, Array, Array]:
-    """Rows (R,) of the world beams (B,) that cross the wedge and have a hard target or enter it within
-    echo_m, their [t0, t1] (R,) each, and their body-frame beams (6, R): x, y, z, dx, dy, dz.
+) -> tuple[Array, Array, Array, Array, Array, Array, Array, Array]:
+    """spray._crossings_numpy in one pass over the world beams (columns (6, B): x, y, z, dx, dy, dz).
 
-    wedge (7,): rear x_r, speed v, fall speed v_t, lifetime T, height H, and the band lo, hi in y."""
+    wedge (7,): x_r, v, v_t, T, H, band lo, hi. spread (4,): x_r, v, sigma_0^2, 2 K. tracks (Q,): track y.
+    beam (4,): aperture (m), divergence (mrad), droplet diameter (m), Q. scalars (8,): the depth scale
+    extinction_per_kg m' / H, t_lo, the echo range, the pulse length, spray.floor_depth_of, the ln of
+    spray.ECHO_SKIP_PROBABILITY, spray.TRACK_TAIL_SIGMAS, spray.QUADRATURE_SPLITS. reach, finite (B,):
+    where each beam ends, whether at a hard target. Returns the fields of spray.Crossings (R,)."""
     rear, v, v_t, lifetime, height, lo, hi = (
         wedge[0],
         wedge[1],
@@ -57,28 +119,42 @@ def crossings(
         wedge[5],
         wedge[6],
     )
+    scale, t_lo, echo_m, pulse_m, floor_per_t0_sq, log_skip, tail, cells = (
+        scalars[0],
+        scalars[1],
+        scalars[2],
+        scalars[3],
+        scalars[4],
+        scalars[5],
+        scalars[6],
+        int(scalars[7]),
+    )
     slope = -1.0 / v
-    n = len(x)
+    n = columns.shape[1]
     rows = np.empty(n, np.int64)
-    t0s = np.empty(n)
-    t1s = np.empty(n)
-    body = np.empty((6, n))
+    entry = np.empty(n)
+    tau = np.empty(n)
+    q_tau = np.empty(n)
+    cell_end = np.empty(n)
+    cell_tau = np.empty(n)
+    cell_q = np.empty(n)
+    echo = np.zeros(n, np.bool_)
     m = 0
     for i in range(n):
         g = group[i]
         c, s = cos[g], sin[g]
-        ex = x[i] - centre[g, 0]
-        ey = y[i] - centre[g, 1]
+        ex = columns[0, i] - centre[g, 0]
+        ey = columns[1, i] - centre[g, 1]
         bx = c * ex + s * ey
         by = c * ey - s * ex
-        bz = z[i] - centre[g, 2]
-        bdx = c * dx[i] + s * dy[i]
-        bdy = c * dy[i] - s * dx[i]
-        bdz = dz[i]
+        bz = columns[2, i] - centre[g, 2]
+        bdx = c * columns[3, i] + s * columns[4, i]
+        bdy = c * columns[4, i] - s * columns[3, i]
+        bdz = columns[5, i]
         s_o = (rear - bx) / v
         s_dot = bdx * slope
         t0 = t_lo
-        t1 = t_hi[i]
+        t1 = reach[i]
         for k in range(6):
             if k == 0:
                 a, b = s_o, s_dot
@@ -100,146 +176,50 @@ def crossings(
                 t1 = -np.inf
             if not t1 > t0:
                 break
-        if t1 > t0 and (finite[i] or t0 < echo_m):
-            rows[m] = i
-            t0s[m] = t0
-            t1s[m] = t1
-            body[0, m], body[1, m], body[2, m] = bx, by, bz
-            body[3, m], body[4, m], body[5, m] = bdx, bdy, bdz
-            m += 1
-    return rows[:m].copy(), t0s[:m].copy(), t1s[:m].copy(), body[:, :m].copy()
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _sigma(s0_sq: float, two_k: float, age: float) -> float:
-    return math.sqrt(s0_sq + two_k * age)
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _age(rear: float, v: float, x: float, t: float, dx: float) -> float:
-    return max((rear - (x + t * dx)) / v, 0.0)
-
-
-@numba.njit(cache=True, error_model="numpy")
-def cell_edges(
-    x: Array, dx: Array, t0: Array, t1: Array, rear: float, v: float, s0_sq: float, two_k: float, cells: int
-) -> Array:
-    """(B, cells + 1) edges uniform in sigma_y between t0 and t1 (B,) (split_uniform_in_sigma)."""
-    n = len(x)
-    out = np.empty((n, cells + 1))
-    for i in range(n):
-        sa = _sigma(s0_sq, two_k, _age(rear, v, x[i], t0[i], dx[i]))
-        sb = _sigma(s0_sq, two_k, _age(rear, v, x[i], t1[i], dx[i]))
-        for j in range(cells + 1):
-            k = j / cells
-            w = k * (2.0 * sa + k * (sb - sa)) / (sa + sb)
-            out[i, j] = t0[i] + (t1[i] - t0[i]) * w
-    return out
-
-
-@numba.njit(cache=True, error_model="numpy")
-def cdf_arguments(
-    x: Array,
-    y: Array,
-    dx: Array,
-    dy: Array,
-    edges: Array,
-    rear: float,
-    v: float,
-    s0_sq: float,
-    two_k: float,
-    tracks: Array,
-    scale: float,
-) -> tuple[Array, Array, Array, Array, Array, Array]:
-    """The cells' parts of _segment_depth up to the normal CDF, column by column (vectorised over the B
-    beams): u (C, Q, 2, B) at the cell's far and near end for each track, the exponents -x^2 of normal_cdf
-    there (C, Q, 2, B), du (C, Q, B), dt, sigma_m and scale kappa (each (C, B))."""
-    n, cells, n_q = edges.shape[0], edges.shape[1] - 1, len(tracks)
-    age = np.empty((cells + 1, n))
-    sigma = np.empty((cells + 1, n))
-    lateral_y = np.empty((cells + 1, n))
-    for j in range(cells + 1):
-        for i in range(n):
-            e = edges[i, j]
-            a = max((rear - (x[i] + e * dx[i])) / v, 0.0)
-            age[j, i] = a
-            sigma[j, i] = math.sqrt(s0_sq + two_k * a)
-            lateral_y[j, i] = y[i] + e * dy[i]
-    u = np.empty((cells, n_q, 2, n))
-    exponent = np.empty((cells, n_q, 2, n))
-    du = np.empty((cells, n_q, n))
-    dt = np.empty((cells, n))
-    sigma_m = np.empty((cells, n))
-    scaled_kappa = np.empty((cells, n))
-    for c in range(cells):
-        for i in range(n):
-            sm = math.sqrt(s0_sq + two_k * (0.5 * (age[c + 1, i] + age[c, i])))
-            sigma_m[c, i] = sm
-            dt[c, i] = edges[i, c + 1] - edges[i, c]
-            scaled_kappa[c, i] = scale * (2.0 * sm / (sigma[c + 1, i] + sigma[c, i]))
-        for q in range(n_q):
-            for i in range(n):
-                sm = sigma_m[c, i]
-                ua = (lateral_y[c, i] - tracks[q]) / sm
-                d = (lateral_y[c + 1, i] - lateral_y[c, i]) / sm
-                d = 1e-9 if abs(d) < 1e-9 else d  # a beam along the track (as _segment_depth)
-                ub = ua + d
-                du[c, q, i] = d
-                u[c, q, 0, i] = ub
-                u[c, q, 1, i] = ua
-                xb = abs(ub) * INV_SQRT2
-                xa = abs(ua) * INV_SQRT2
-                exponent[c, q, 0, i] = -xb * xb
-                exponent[c, q, 1, i] = -xa * xa
-    return u, exponent, du, dt, sigma_m, scaled_kappa
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _cdf(u: float, exp_term: float) -> float:
-    """normal_cdf (A & S 7.1.26) of u given exp(-x^2)."""
-    xx = abs(u) * INV_SQRT2
-    t = 1.0 / (1.0 + 0.3275911 * xx)
-    poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))))
-    tail = 0.5 * poly * exp_term
-    return tail if u < 0 else 1.0 - tail
-
-
-@numba.njit(cache=True, error_model="numpy")
-def segment_depth(u: Array, exps: Array, du: Array, dt: Array, sigma_m: Array, scaled_kappa: Array) -> Array:
-    """(B, C) expected optical depth of the cells (_segment_depth) from cdf_arguments, with exps numpy's
-    exp of its exponents."""
-    cells, n_q, n = du.shape
-    out = np.empty((n, cells))
-    lateral = np.empty(n)
-    for c in range(cells):
-        lateral[:] = 0.0
-        for q in range(n_q):
-            for i in range(n):
-                phi_b = _cdf(u[c, q, 0, i], exps[c, q, 0, i])
-                phi_a = _cdf(u[c, q, 1, i], exps[c, q, 1, i])
-                lateral[i] += (phi_b - phi_a) / du[c, q, i] * dt[c, i] / sigma_m[c, i]
-        for i in range(n):
-            out[i, c] = scaled_kappa[c, i] * lateral[i]
-    return out
-
-
-@numba.njit(cache=True, error_model="numpy")
-def droplet_means(
-    edges: Array, tau: Array, aperture_m: float, divergence_mrad: float, diameter_m: float, efficiency: float
-) -> tuple[Array, Array]:
-    """(B, C) the mean droplet count tau / (Q f) of each cell and the depth Q f of one droplet
-    (droplet_depth up to its Poisson draw)."""
-    n, cells = tau.shape
-    count = np.empty((n, cells))
-    per_droplet = np.empty((n, cells))
-    for i in range(n):
-        for c in range(cells):
-            r = 0.5 * (edges[i, c + 1] + edges[i, c])
-            ratio = diameter_m / (aperture_m + r * divergence_mrad * 1e-3)
-            q = efficiency * min(ratio * ratio, 1.0)
-            per_droplet[i, c] = q
-            count[i, c] = tau[i, c] / q
-    return count, per_droplet
+        if not t1 > t0:
+            continue
+        near = t0 < echo_m
+        if not (finite[i] or near):
+            continue
+        drawn = False
+        end = t0
+        depth, qc, total, weighted = 0.0, 0.0, 0.0, 0.0
+        if near:  # the echo cell: one pulse length from the entry
+            end = min(t1, t0 + pulse_m)
+            depth = _cell_depth(bx, by, bdx, bdy, t0, end, spread, tracks, scale, tail)
+            qc = _droplet_q(0.5 * (end + t0), beam)
+            lam = depth / qc
+            n_min = floor_per_t0_sq * (t0 * t0) / qc  # droplets whose echo would reach the floor
+            if lam > 0.0:
+                drawn = n_min <= lam or n_min - lam - n_min * math.log(n_min / lam) >= log_skip
+        if not (finite[i] or drawn):
+            continue
+        if finite[i]:  # the rest of the crossing in cells uniform in sigma_y (spray.split_uniform_in_sigma)
+            start = end if near else t0
+            parts = cells - 1 if near else cells
+            sa = math.sqrt(spread[2] + spread[3] * max((rear - (bx + start * bdx)) / v, 0.0))
+            sb = math.sqrt(spread[2] + spread[3] * max((rear - (bx + t1 * bdx)) / v, 0.0))
+            e0 = start
+            for j in range(1, parts + 1):
+                kk = j / parts
+                e1 = start + (t1 - start) * (kk * (2.0 * sa + kk * (sb - sa)) / (sa + sb))
+                d = _cell_depth(bx, by, bdx, bdy, e0, e1, spread, tracks, scale, tail)
+                total += d
+                weighted += _droplet_q(0.5 * (e1 + e0), beam) * d
+                e0 = e1
+        rows[m], entry[m], cell_end[m], echo[m] = i, t0, end, drawn
+        cell_tau[m], cell_q[m], tau[m], q_tau[m] = depth, qc, total, weighted
+        m += 1
+    return (
+        rows[:m].copy(),
+        entry[:m].copy(),
+        tau[:m].copy(),
+        q_tau[:m].copy(),
+        cell_end[:m].copy(),
+        cell_tau[:m].copy(),
+        cell_q[:m].copy(),
+        echo[:m].copy(),
+    )
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -1,7 +1,7 @@
-"""The compiled spray kernels (sim.weather.spray_kernel) against the numpy reference path of
-sim.weather.spray: bit-identical crossings, cell edges, cell depths, echoes, returns and random draws, on
-hand-built beams (across, along and up the tracks, sky beams, beams from inside the plume) and on the
-beams of simulated sweeps in spray and in lifted snow."""
+"""The compiled spray kernel (sim.weather.spray_kernel) against the numpy reference path of
+sim.weather.spray: bit-identical crossings (rows, entries, cell depths, droplet sizes, echo decisions),
+echoes, returns and random draws, on hand-built beams (across, along and up the tracks, sky beams, beams
+from inside the plume) and on the beams of simulated sweeps in spray and in lifted snow."""
 
 import dataclasses
 
@@ -16,16 +16,14 @@ from sim.simulate import SimConfig, Simulator
 from sim.weather import Weather
 from sim.weather.extinction import extinction
 from sim.weather.spray import (
-    BodyRays,
-    _wedge_constants,
+    Crossings,
+    _crossings_compiled,
+    _crossings_numpy,
     cloud_echo,
+    floor_depth_of,
     plume_returns,
-    segment_depth,
-    split_uniform_in_sigma,
     track_plumes,
-    wedge_interval,
 )
-from sim.weather.spray_kernel import crossings
 from sim.weather.surface import SurfaceModel
 from tests.sim.scenes import box_asset, plane_asset, scene_of
 
@@ -125,37 +123,30 @@ def test_compiled_returns_and_draws_equal_the_numpy_path_on_a_simulated_sweep(we
     assert_identical(paths)
 
 
-def test_compiled_crossings_edges_and_depths_equal_the_numpy_functions():
-    sim = convoy(RAIN)
+@pytest.mark.parametrize("weather", [RAIN, SNOW], ids=["spray", "snow"])
+def test_compiled_crossings_equal_the_numpy_reference_field_by_field(weather):
+    sim = convoy(weather)
     rays, limit = hand_built_beams()
-    tracks = track_plumes(sim.scene, RAIN, 0.0)
-    index = tracks[0][0]
-    plume = [p for i, p in tracks if i == index and p.species.kind == tracks[0][1].species.kind]
-    assert len(plume) == 2
+    tracks = track_plumes(sim.scene, weather, 0.0)
     times, group = time_groups(rays.times_s)
-    poses = PosesAt.of(sim.scene.objects[index].motion, times)
-    world = BodyRays.of(rays.origins_m, rays.directions)
-    reach = np.minimum(limit, SPEC.max_range_m)
-    finite = np.isfinite(limit)
-    rows, a, b, columns = crossings(
-        world.x, world.y, world.z, world.dx, world.dy, world.dz, group, poses.cos, poses.sin,
-        np.ascontiguousarray(poses.centre), _wedge_constants(plume), 0.9, reach, finite, 15.0,
-    )  # fmt: skip
-    body = world.to_body(poses, group)
-    t0, t1 = wedge_interval(plume, body, 0.9, reach)
-    expected = np.flatnonzero((t1 > t0) & (finite | (t0 < 15.0)))
-    assert len(expected) > 500
-    np.testing.assert_array_equal(rows, expected)
-    np.testing.assert_array_equal(a, t0[rows])
-    np.testing.assert_array_equal(b, t1[rows])
-    on = body.take(rows)
-    for k, name in enumerate(("x", "y", "z", "dx", "dy", "dz")):
-        np.testing.assert_array_equal(columns[k], getattr(on, name))
-    edges = [split_uniform_in_sigma(plume[0], on, a, b, 3, compiled) for compiled in (False, True)]
-    np.testing.assert_array_equal(edges[0], edges[1])
-    taus = [segment_depth(plume, on, edges[0], compiled) for compiled in (False, True)]
-    assert (taus[0] > 0).mean() > 0.5
-    np.testing.assert_array_equal(taus[0], taus[1])
+    columns = np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T)
+    reach, finite = np.minimum(limit, SPEC.max_range_m), np.isfinite(limit)
+    seen = 0
+    for index in sorted({i for i, _ in tracks}):
+        plume = [p for i, p in tracks if i == index]
+        poses = PosesAt.of(sim.scene.objects[index].motion, times)
+        floor = floor_depth_of(SPEC, weather.model, plume[0].species)
+        found = [
+            find(SPEC, weather.model, plume, columns, poses, group, reach, finite, 15.0, floor)
+            for find in (_crossings_numpy, _crossings_compiled)
+        ]
+        for name in Crossings.__dataclass_fields__:
+            x, y = getattr(found[0], name), getattr(found[1], name)
+            assert x.dtype == y.dtype, name
+            np.testing.assert_array_equal(x, y, err_msg=name)
+        seen += len(found[0])
+        assert (found[0].depth > 0).any() and found[0].echo.any() and not found[0].echo.all()
+    assert seen > 1000
 
 
 def test_compiled_cloud_echo_equals_the_numpy_path():
