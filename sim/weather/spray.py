@@ -70,6 +70,7 @@ BLOCK_ROWS = 8192  # rows per block of the cell integrals
 EXTINCTION_EFFICIENCY = 2.0  # Q_ext of a droplet, as PlumeSpecies.extinction_per_kg
 TRACK_TAIL_SIGMAS = 5.0  # a cell entirely beyond this many sigma_y of a track gets none of its depth
 ECHO_SKIP_PROBABILITY = 1e-9  # an echo cell is not drawn if its echo reaches the floor less often than this
+ECHO_DENSITY_CAP = 0.4  # >= phi(0) = 0.39894 (with the table CDF's slope): the echo cells' depth bound
 
 
 @dataclass(frozen=True)
@@ -296,11 +297,24 @@ def _echo_drawn(cell_depth: Array, cell_q: Array, entry_m: Array, floor_depth: f
     return (lam > 0) & ((n <= lam) | (bound >= math.log(ECHO_SKIP_PROBABILITY)))
 
 
+def _depth_scale(p: TrackPlume) -> float:
+    """extinction_per_kg m' / H: alpha per unit lateral density phi (1/m) of a track."""
+    return p.species.extinction_per_kg() * p.mass_per_m_kg / p.height_m
+
+
+def _echo_cap(plume: list[TrackPlume]) -> float:
+    """The factor of an upper bound of an echo cell's depth (`_segment_depth`): kappa <= sqrt 2 (sigma_m^2
+    is the mean of the ends' sigma^2), and per track the integral of phi over the cell is at most
+    ECHO_DENSITY_CAP dt / sigma_0 (phi <= phi(0) / sigma_y) and at most 1 / |d_y| (all of the track's
+    lateral mass): cap = scale sqrt(2) Q min(ECHO_DENSITY_CAP dt / sigma_0, 1 / |d_y|)."""
+    return _depth_scale(plume[0]) * math.sqrt(2.0) * len(plume)
+
+
 def _scalars(model: WeatherModel, plume: list[TrackPlume], echo_m: float, floor_depth: float) -> Array:
     p = plume[0]
     return np.array(
         [
-            p.species.extinction_per_kg() * p.mass_per_m_kg / p.height_m,
+            _depth_scale(p),
             model.overlap_start_m,
             echo_m,
             model.pulse_length_m,
@@ -308,6 +322,8 @@ def _scalars(model: WeatherModel, plume: list[TrackPlume], echo_m: float, floor_
             math.log(ECHO_SKIP_PROBABILITY),
             TRACK_TAIL_SIGMAS,
             QUADRATURE_SPLITS,
+            _echo_cap(plume),
+            ECHO_DENSITY_CAP / p.sigma0_m,
         ]
     )
 
@@ -365,28 +381,32 @@ def _crossings_numpy(
     rows = np.flatnonzero(t1 > t0)
     rows = rows[finite[rows] | (t0[rows] < echo_m)]  # a sky beam can only echo
     on, a, b = body.take(rows), t0[rows], t1[rows]
-    near = np.flatnonzero(a < echo_m)
     cell_end, cell_depth, cell_q = a.copy(), np.zeros(len(rows)), np.zeros(len(rows))
-    cell_end[near] = np.minimum(b[near], a[near] + model.pulse_length_m)
-    cell_depth[near] = segment_depth(plume, on.take(near), np.column_stack([a[near], cell_end[near]]))[:, 0]
-    cell_q[near] = droplet_q(spec, plume[0].species, 0.5 * (cell_end[near] + a[near]))
+    near = np.flatnonzero(a < echo_m)
+    end = np.minimum(b[near], a[near] + model.pulse_length_m)
+    q = droplet_q(spec, plume[0].species, 0.5 * (end + a[near]))
+    with np.errstate(divide="ignore"):
+        cap = _echo_cap(plume) * np.minimum(
+            ECHO_DENSITY_CAP / plume[0].sigma0_m * (end - a[near]), 1.0 / np.abs(on.dy[near])
+        )
+    probe = _echo_drawn(cap, q, a[near], floor_depth)  # the echo cell's depth could reach the floor
+    probed = near[probe]
+    cell_end[probed], cell_q[probed] = end[probe], q[probe]
+    cell_depth[probed] = segment_depth(plume, on.take(probed), np.column_stack([a[probed], end[probe]]))[:, 0]
     echo = np.zeros(len(rows), bool)
-    echo[near] = _echo_drawn(cell_depth[near], cell_q[near], a[near], floor_depth)
+    echo[probed] = _echo_drawn(cell_depth[probed], cell_q[probed], a[probed], floor_depth)
     depth, depth_var = np.zeros(len(rows)), np.zeros(len(rows))
-    start = np.where(a < echo_m, cell_end, a)  # the rest behind the echo cell, or the whole crossing
+    behind = cell_q > 0  # the rest of the crossing behind a probed echo cell, else all of it
     for hard, cells in (
-        (
-            np.flatnonzero(finite[rows] & (a < echo_m)),
-            QUADRATURE_SPLITS - 1,
-        ),
-        (np.flatnonzero(finite[rows] & (a >= echo_m)), QUADRATURE_SPLITS),
+        (np.flatnonzero(finite[rows] & behind), QUADRATURE_SPLITS - 1),
+        (np.flatnonzero(finite[rows] & ~behind), QUADRATURE_SPLITS),
     ):
         hit = on.take(hard)
-        edges = split_uniform_in_sigma(plume[0], hit, start[hard], b[hard], cells)
+        edges = split_uniform_in_sigma(plume[0], hit, cell_end[hard], b[hard], cells)
         tau = segment_depth(plume, hit, edges)
         depth[hard] = tau.sum(axis=1)
-        q = droplet_q(spec, plume[0].species, 0.5 * (edges[:, 1:] + edges[:, :-1]))
-        depth_var[hard] = (q * tau).sum(axis=1)
+        q_cells = droplet_q(spec, plume[0].species, 0.5 * (edges[:, 1:] + edges[:, :-1]))
+        depth_var[hard] = (q_cells * tau).sum(axis=1)
     keep = finite[rows] | echo
     return Crossings(
         rows[keep],
@@ -542,7 +562,7 @@ def _segment_depth(plume: list[TrackPlume], x: Array, y0: Array, dx: Array, dy: 
         beyond = np.minimum(ua, ub) > TRACK_TAIL_SIGMAS
         beyond |= np.maximum(ua, ub) < -TRACK_TAIL_SIGMAS
         lateral += np.where(beyond, 0.0, (normal_cdf(ub) - normal_cdf(ua)) * weight)
-    return p.species.extinction_per_kg() * p.mass_per_m_kg / p.height_m * kappa * lateral
+    return _depth_scale(p) * kappa * lateral
 
 
 def normal_cdf(u: Array) -> Array:

@@ -88,6 +88,14 @@ def _droplet_q(r: float, beam: Array) -> float:
     return beam[3] * min(ratio * ratio, 1.0)
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _drawn(lam: float, n_min: float, log_skip: float) -> bool:
+    """spray._echo_drawn: lam > 0, and n_min <= lam or the Chernoff bound of P(N >= n_min) >= the skip."""
+    if not lam > 0.0:
+        return False
+    return n_min <= lam or n_min - lam - n_min * math.log(n_min / lam) >= log_skip
+
+
 @numba.njit(cache=True, error_model="numpy")
 def plume_crossings(
     columns: Array,
@@ -106,9 +114,10 @@ def plume_crossings(
     """spray._crossings_numpy in one pass over the world beams (columns (6, B): x, y, z, dx, dy, dz).
 
     wedge (7,): x_r, v, v_t, T, H, band lo, hi. spread (4,): x_r, v, sigma_0^2, 2 K. tracks (Q,): track y.
-    beam (4,): aperture (m), divergence (mrad), droplet diameter (m), Q. scalars (8,): the depth scale
+    beam (4,): aperture (m), divergence (mrad), droplet diameter (m), Q. scalars (10,): the depth scale
     extinction_per_kg m' / H, t_lo, the echo range, the pulse length, spray.floor_depth_of, the ln of
-    spray.ECHO_SKIP_PROBABILITY, spray.TRACK_TAIL_SIGMAS, spray.QUADRATURE_SPLITS. reach, finite (B,):
+    spray.ECHO_SKIP_PROBABILITY, spray.TRACK_TAIL_SIGMAS, spray.QUADRATURE_SPLITS, and the echo cells'
+    depth bound, spray._echo_cap and spray.ECHO_DENSITY_CAP / sigma_0. reach, finite (B,):
     where each beam ends, whether at a hard target. Returns the fields of spray.Crossings (R,)."""
     rear, v, v_t, lifetime, height, lo, hi = (
         wedge[0],
@@ -129,6 +138,7 @@ def plume_crossings(
         scalars[6],
         int(scalars[7]),
     )
+    cap_scale, density_cap = scalars[8], scalars[9]
     slope = -1.0 / v
     n = columns.shape[1]
     rows = np.empty(n, np.int64)
@@ -184,19 +194,22 @@ def plume_crossings(
         drawn = False
         end = t0
         depth, qc, total, weighted = 0.0, 0.0, 0.0, 0.0
-        if near:  # the echo cell: one pulse length from the entry
-            end = min(t1, t0 + pulse_m)
-            depth = _cell_depth(bx, by, bdx, bdy, t0, end, spread, tracks, scale, tail)
-            qc = _droplet_q(0.5 * (end + t0), beam)
-            lam = depth / qc
-            n_min = floor_per_t0_sq * (t0 * t0) / qc  # droplets whose echo would reach the floor
-            if lam > 0.0:
-                drawn = n_min <= lam or n_min - lam - n_min * math.log(n_min / lam) >= log_skip
+        probed = False
+        if near:  # the echo cell, one pulse length from the entry, if its depth bound can reach the floor
+            cell = min(t1, t0 + pulse_m)
+            q_cell = _droplet_q(0.5 * (cell + t0), beam)
+            n_min = floor_per_t0_sq * (t0 * t0) / q_cell  # droplets whose echo would reach the floor
+            cap = cap_scale * min(density_cap * (cell - t0), 1.0 / abs(bdy))
+            if _drawn(cap / q_cell, n_min, log_skip):
+                probed = True
+                end, qc = cell, q_cell
+                depth = _cell_depth(bx, by, bdx, bdy, t0, end, spread, tracks, scale, tail)
+                drawn = _drawn(depth / qc, n_min, log_skip)
         if not (finite[i] or drawn):
             continue
         if finite[i]:  # the rest of the crossing in cells uniform in sigma_y (spray.split_uniform_in_sigma)
-            start = end if near else t0
-            parts = cells - 1 if near else cells
+            start = end  # behind a probed echo cell, else t0
+            parts = cells - 1 if probed else cells
             sa = math.sqrt(spread[2] + spread[3] * max((rear - (bx + start * bdx)) / v, 0.0))
             sb = math.sqrt(spread[2] + spread[3] * max((rear - (bx + t1 * bdx)) / v, 0.0))
             e0 = start

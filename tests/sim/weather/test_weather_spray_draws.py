@@ -1,6 +1,7 @@
 """The draws of the spray droplets: one Poisson count per hard-target beam over several vehicles' plumes
 has the mean and the variance of the plumes' own integrals; echo cells left undrawn reach the detection
-floor with probability below the documented 1e-9; the table normal CDF against scipy's."""
+floor with probability below the documented 1e-9, and the depth bound that leaves them unprobed is one;
+the table normal CDF against scipy's."""
 
 import dataclasses
 import math
@@ -17,12 +18,17 @@ from sim.rig import minimal_rig
 from sim.scene import SceneObject
 from sim.weather import Weather
 from sim.weather.spray import (
+    ECHO_DENSITY_CAP,
     ECHO_SKIP_PROBABILITY,
+    BodyRays,
+    _echo_cap,
     _echo_drawn,
     floor_depth_of,
     normal_cdf,
     plume_returns,
+    segment_depth,
     track_plumes,
+    wedge_interval,
 )
 from sim.weather.surface import WATER_SPRAY, SurfaceModel
 from tests.sim.scenes import box_asset, plane_asset, scene_of
@@ -121,3 +127,28 @@ def test_table_normal_cdf_and_its_differences_against_scipy(du):
         ok = exact > 1e-12
         assert np.max(np.abs(model[ok] - exact[ok]) / exact[ok]) < 2e-4
         assert np.max(np.abs(model - exact)) < 1e-6
+
+
+def test_echo_cell_depth_bound_is_never_below_the_cells_depth():
+    # the bound that lets an echo cell go unprobed: random beams from in and around a truck's plume
+    w = Weather(water_film_mm=2.0, spray=True)
+    scene = two_trucks()
+    plume = [p for i, p in track_plumes(scene, w, 0.0) if i == 1]
+    rng = np.random.default_rng(4)
+    n = 5000
+    o = np.column_stack([rng.uniform(-60, -6, n), rng.uniform(-6, 6, n), rng.uniform(0.2, 3.8, n)])
+    d = rng.normal(0.0, 1.0, (n, 3))
+    d[: n // 10, 1] = 0.0  # along the tracks
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    body = BodyRays.of(o, d)
+    t0, t1 = wedge_interval(plume, body, 0.9, np.full(n, 60.0))
+    rows = np.flatnonzero(t1 > t0)
+    end = np.minimum(t1[rows], t0[rows] + w.model.pulse_length_m)
+    on = body.take(rows)
+    depth = segment_depth(plume, on, np.column_stack([t0[rows], end]))[:, 0]
+    with np.errstate(divide="ignore"):
+        lateral = np.minimum(ECHO_DENSITY_CAP / plume[0].sigma0_m * (end - t0[rows]), 1.0 / np.abs(on.dy))
+    cap = _echo_cap(plume) * lateral
+    assert len(rows) > 2000 and (depth > 0).mean() > 0.5
+    assert np.all(cap >= depth)
+    assert np.max(depth / cap) > 0.3  # a bound that is not vacuous
