@@ -133,7 +133,7 @@ def test_float32_offsets_are_interpolated_in_float64():
 
 def test_scan_time_move_of_each_offset_and_none_for_a_zero_offset():
     """Ego translating at (2, 0, 0) m/s, Δt = 1 s; one radar at (1, 0, 0). Offsets 1 s, 0 and -0.5 s: at its
-    scan time a static point sits v δ nearer, so the fused positions are the scan-time ones plus v δ."""
+    scan time the ego has moved v δ, so the fused positions are the scan-time ones plus v δ."""
     tfs = np.eye(4)[None].copy()
     tfs[0, :3, 3] = [1.0, 0.0, 0.0]
     v = np.array([2.0, 0.0, 0.0])
