@@ -175,6 +175,10 @@ class LidarClusteringConfig:
     # "all": HDBSCAN on every clustering input point, exactly as the method [paper, released]; "relevant":
     # only near seeds (a faster approximation, opt-in: it changes a few labels, see docs/dogflow-configs.md)
     scope: Literal["relevant", "all"] = bounded("all", choice("relevant", "all"))
+    # HDBSCAN's cluster extraction after the package's spanning tree: "compiled" (numba, the package's
+    # labels bit for bit, dogflow/stages/hdbscan_tree.py) or "package" (hdbscan.HDBSCAN.fit_predict, the
+    # reference) [ours]
+    extraction: Literal["compiled", "package"] = bounded("compiled", choice("compiled", "package"))
     # groups = components of occupied voxels of this size, 26-connected: any two points closer than this
     # share a group; must exceed cluster_selection_epsilon_m [ours]
     group_linkage_m: float = bounded(2.0, real("cluster_selection_epsilon_m", 100, lo_open=True, unit="m"))
@@ -221,12 +225,13 @@ class DoGFlowConfig:
 
     def as_reference(self) -> DoGFlowConfig:
         """The same method on the faithful straightforward path (per-cluster lsq_linear, HDBSCAN on every
-        non-ground point, brute-force neighbours): the benchmark's reference."""
+        non-ground point with the `hdbscan` package's own fit, brute-force neighbours): the benchmark's
+        reference."""
         return replace(
             self,
             velocity=replace(self.velocity, solver="per_cluster"),
             association=replace(self.association, neighbours="brute_force"),
-            lidar=replace(self.lidar, scope="all"),
+            lidar=replace(self.lidar, scope="all", extraction="package"),
         )
 
 

@@ -18,6 +18,7 @@ from scipy.sparse.csgraph import connected_components
 from dogflow.config import LidarClusteringConfig
 from dogflow.neighbours import Backend, nearest
 from dogflow.stages.association import associate
+from dogflow.stages.hdbscan_tree import labels_from_linkage, single_linkage
 
 Array = np.ndarray
 NOISE = -1
@@ -90,6 +91,7 @@ def _hdbscan_labels(features: Array, config: LidarClusteringConfig, anchor: bool
         config.min_cluster_size,
         config.min_samples,
         config.cluster_selection_epsilon_m,
+        config.extraction,
         anchor,
     )
     if key in _MEMO:
@@ -118,12 +120,17 @@ def _hdbscan_fit(features: Array, config: LidarClusteringConfig, anchor: bool) -
         blob = np.full((4 * size, features.shape[1]), far)
         blob[:, 0] += 0.1 * np.arange(4 * size)
         x = np.vstack([features, blob])
-    labels = hdbscan.HDBSCAN(
-        min_cluster_size=config.min_cluster_size,
-        min_samples=config.min_samples,
-        cluster_selection_epsilon=config.cluster_selection_epsilon_m,
-        core_dist_n_jobs=1,
-    ).fit_predict(x)
+    compiled = config.extraction == "compiled"
+    linkage = single_linkage(x, config.min_samples or config.min_cluster_size) if compiled else None
+    if linkage is not None:
+        labels = labels_from_linkage(linkage, config.min_cluster_size, config.cluster_selection_epsilon_m)
+    else:  # the reference, or an `hdbscan` without the private spanning-tree routine
+        labels = hdbscan.HDBSCAN(
+            min_cluster_size=config.min_cluster_size,
+            min_samples=config.min_samples,
+            cluster_selection_epsilon=config.cluster_selection_epsilon_m,
+            core_dist_n_jobs=1,
+        ).fit_predict(x)
     labels = np.asarray(labels[:n], np.int64)
     if anchor:  # renumber densely after dropping the anchor's own cluster
         used = np.unique(labels[labels >= 0])
