@@ -89,6 +89,15 @@ def remove_ground(points_m: Array, config: GroundConfig) -> tuple[Array, Array]:
     if config.method == "none" or not (~ego).any():
         return ground, ego
     keep = np.flatnonzero(~ego)
-    labels = np.asarray(_segmenter(config).run(points_m[keep]), dtype=bool)
-    ground[keep] = labels
+    ground[keep] = _segment(_segmenter(config), points_m[keep])
     return ground, ego
+
+
+def _segment(segmenter: Any, points_m: Array) -> Array:
+    """(N,) bool ground labels of points_m (N, 3) from a linefit segmenter: its binding called directly on
+    float32 points, as `ground_seg.run` does, with the list it returns read as bool in one step
+    (`run` converts it twice, about 10 ms per 150k points)."""
+    binding = getattr(segmenter, "linefit_fn", None)
+    if binding is None:  # another linefit wrapper: its public call
+        return np.asarray(segmenter.run(points_m), dtype=bool)
+    return np.array(binding.run(np.ascontiguousarray(points_m, np.float32)), dtype=bool)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from dogflow.config import PropagationConfig
 from dogflow.frame import transform_points
@@ -85,6 +86,28 @@ def object_flow(points_m: Array, velocity_mps: Array, ego_motion: Array, dt_s: f
     return transform_points(ego_motion, points_m) - points_m + velocity_mps * dt_s
 
 
+_CHAMFER_FIRST_M = 1.0  # the KD-tree Chamfer search looks this far first (a bounded search prunes more)
+
+
+def nearest_distances(queries_m: Array, targets_m: Array, backend: Backend = "kdtree") -> Array:
+    """(Q,) float64 distance of each query (Q, 3) to its nearest target (T, 3), inf when T = 0.
+
+    Only distances are needed (no index, hence no tie rule), so the "kdtree" path builds its tree by
+    sliding midpoint (about twice as fast to build as the balanced default; a distance is the same sum of
+    squares and square root whatever the tree's shape) and searches within 1 m first, then without bound
+    for the queries it left unanswered: the distances of `nearest`, bit for bit."""
+    if len(targets_m) == 0 or len(queries_m) == 0:
+        return np.full(len(queries_m), np.inf)
+    if backend != "kdtree":
+        return nearest(queries_m, targets_m, np.inf, backend)[0]
+    tree = cKDTree(targets_m, balanced_tree=False, compact_nodes=False)
+    d, _ = tree.query(queries_m, k=1, distance_upper_bound=_CHAMFER_FIRST_M)
+    miss = ~np.isfinite(d)
+    if miss.any():
+        d[miss] = tree.query(queries_m[miss], k=1)[0]
+    return np.asarray(d, np.float64)
+
+
 def disambiguate(
     points_m: Array,
     labels: Array,
@@ -123,10 +146,7 @@ def disambiguate(
         pidx = order[starts[cand_cluster[row_of]] + offs]
         p = points_m[pidx]
         moved = p + object_flow(p, cand_velocity_mps[row_of], ego_motion, dt_s, config.flow_compose)
-        if len(next_points_m):
-            d, _ = nearest(moved, next_points_m, np.inf, backend)
-        else:
-            d = np.full(len(moved), np.inf)
+        d = nearest_distances(moved, next_points_m, backend)
         per = d**2 if config.chamfer_squared else d
         cost[multi_rows] = np.bincount(row_of, weights=per, minlength=q)[multi_rows]
         for_min = np.where(np.isnan(cost), np.inf, cost)
