@@ -152,6 +152,10 @@ class AssociationConfig:
     neighbours: Literal["grid", "kdtree", "brute_force"] = bounded(
         "kdtree", choice("grid", "kdtree", "brute_force")
     )
+    # KD-tree query threads of the neighbour queries (association, noise filter, reassignment, Chamfer);
+    # each query is answered alone, so results do not depend on it; 2 gave no speed-up on the shared
+    # 2-core machine (docs/dogflow-configs.md, Speed) [ours]
+    workers: int = bounded(1, integer(1, 256))
     # the points whose farthest range is r_max when range_max_m is None: "scan" every lidar point;
     # "non_ground" [released] the non-ground points outside the ego box (what its association sees)
     range_max_points: Literal["scan", "non_ground"] = bounded("scan", choice("scan", "non_ground"))

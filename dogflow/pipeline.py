@@ -175,6 +175,7 @@ def estimate_flow(
             radar.points_m,
             targets,
             nb,
+            ac.workers,
         )
         low_candidate = candidate & ~is_high_intensity(lidar.intensity, config.lidar.intensity_threshold)
         noise_radar = _associate_subset(
@@ -184,12 +185,13 @@ def estimate_flow(
             radar.points_m,
             dyn_idx if ac.noise_targets == "dynamic" else np.arange(len(radar)),
             nb,
+            ac.workers,
         )
     with t("7 intensity split"):
         cluster_input, low = split_intensity(
             lidar.intensity, candidate, noise_radar >= 0, config.lidar.intensity_threshold
         )
-        near = nearest_input(pts, low, cluster_input, config.lidar.reassign_max_m, nb)
+        near = nearest_input(pts, low, cluster_input, config.lidar.reassign_max_m, nb, ac.workers)
         seed = _seeds(cluster_input, low, near, vote_radar, radar_dynamic)
     with t("8 HDBSCAN"):
         labels = cluster_lidar(pts, lidar.intensity, cluster_input, seed, config.lidar)
@@ -220,6 +222,7 @@ def estimate_flow(
             dt,
             config.propagation,
             nb,
+            ac.workers,
         )
     with t("12 flow assembly"):
         in_cluster = labels >= 0
@@ -276,14 +279,20 @@ def _radar_point_velocity(radar_cluster: Array, vel: ClusterVelocities, drop_fir
 
 
 def _associate_subset(
-    points_m: Array, query: Array, radius_m: Array, radar_points_m: Array, targets: Array, backend: Backend
+    points_m: Array,
+    query: Array,
+    radius_m: Array,
+    radar_points_m: Array,
+    targets: Array,
+    backend: Backend,
+    workers: int,
 ) -> Array:
     """(N,) int64 index into the radar scan of each query point's nearest target radar point (-1 none)."""
     out = np.full(len(points_m), -1, np.int64)
     q = np.flatnonzero(query)
     if len(q) == 0 or len(targets) == 0:
         return out
-    j, _ = associate(points_m[q], radius_m[q], radar_points_m[targets], backend)
+    j, _ = associate(points_m[q], radius_m[q], radar_points_m[targets], backend, workers)
     out[q] = np.where(j >= 0, targets[np.maximum(j, 0)], -1)
     return out
 

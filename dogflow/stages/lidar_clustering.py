@@ -173,7 +173,12 @@ def cluster_lidar(
 
 
 def nearest_input(
-    points_m: Array, low: Array, cluster_input: Array, radius_m: float, backend: Backend = "kdtree"
+    points_m: Array,
+    low: Array,
+    cluster_input: Array,
+    radius_m: float,
+    backend: Backend = "kdtree",
+    workers: int = 1,
 ) -> Array:
     """(N,) int64: for each low point the nearest cluster-input point strictly within radius_m, else -1."""
     out = np.full(len(points_m), -1, np.int64)
@@ -181,7 +186,7 @@ def nearest_input(
     inp = np.flatnonzero(cluster_input)
     if len(lo) == 0 or len(inp) == 0 or radius_m <= 0:
         return out
-    j, _ = associate(points_m[lo], np.full(len(lo), radius_m), points_m[inp], backend)
+    j, _ = associate(points_m[lo], np.full(len(lo), radius_m), points_m[inp], backend, workers)
     out[lo] = np.where(j >= 0, inp[np.maximum(j, 0)], -1)
     return out
 

@@ -89,7 +89,9 @@ def object_flow(points_m: Array, velocity_mps: Array, ego_motion: Array, dt_s: f
 _CHAMFER_FIRST_M = 1.0  # the KD-tree Chamfer search looks this far first (a bounded search prunes more)
 
 
-def nearest_distances(queries_m: Array, targets_m: Array, backend: Backend = "kdtree") -> Array:
+def nearest_distances(
+    queries_m: Array, targets_m: Array, backend: Backend = "kdtree", workers: int = 1
+) -> Array:
     """(Q,) float64 distance of each query (Q, 3) to its nearest target (T, 3), inf when T = 0.
 
     Only distances are needed (no index, hence no tie rule), so the "kdtree" path builds its tree by
@@ -99,12 +101,12 @@ def nearest_distances(queries_m: Array, targets_m: Array, backend: Backend = "kd
     if len(targets_m) == 0 or len(queries_m) == 0:
         return np.full(len(queries_m), np.inf)
     if backend != "kdtree":
-        return nearest(queries_m, targets_m, np.inf, backend)[0]
+        return nearest(queries_m, targets_m, np.inf, backend, workers)[0]
     tree = cKDTree(targets_m, balanced_tree=False, compact_nodes=False)
-    d, _ = tree.query(queries_m, k=1, distance_upper_bound=_CHAMFER_FIRST_M)
+    d, _ = tree.query(queries_m, k=1, distance_upper_bound=_CHAMFER_FIRST_M, workers=workers)
     miss = ~np.isfinite(d)
     if miss.any():
-        d[miss] = tree.query(queries_m[miss], k=1)[0]
+        d[miss] = tree.query(queries_m[miss], k=1, workers=workers)[0]
     return np.asarray(d, np.float64)
 
 
@@ -119,6 +121,7 @@ def disambiguate(
     dt_s: float,
     config: PropagationConfig,
     backend: Backend = "kdtree",
+    workers: int = 1,
 ) -> Candidates:
     """Stage 11. Clusters with one candidate take it; with several, each candidate moves the cluster to
     p + flow (in the next ego frame) and the one with the smallest one-way Chamfer cost against
@@ -146,7 +149,7 @@ def disambiguate(
         pidx = order[starts[cand_cluster[row_of]] + offs]
         p = points_m[pidx]
         moved = p + object_flow(p, cand_velocity_mps[row_of], ego_motion, dt_s, config.flow_compose)
-        d = nearest_distances(moved, next_points_m, backend)
+        d = nearest_distances(moved, next_points_m, backend, workers)
         per = d**2 if config.chamfer_squared else d
         cost[multi_rows] = np.bincount(row_of, weights=per, minlength=q)[multi_rows]
         for_min = np.where(np.isnan(cost), np.inf, cost)

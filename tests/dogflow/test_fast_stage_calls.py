@@ -1,14 +1,18 @@
 """Faster calls inside stages 5 and 11 against their straightforward forms: the Chamfer distances equal
 the brute-force distance matrix's minima bit for bit, and the direct linefit call equals
-`linefit.ground_seg.run`."""
+`linefit.ground_seg.run`, and threaded KD-tree queries change no output."""
 
 from __future__ import annotations
 
+from dataclasses import fields, replace
+
 import numpy as np
 import pytest
+from dogflow_synth import highway, make_pair
 
 from dogflow.config import GroundConfig, preset
 from dogflow.neighbours import nearest
+from dogflow.pipeline import estimate_flow
 from dogflow.stages import ground
 from dogflow.stages.propagation import nearest_distances
 
@@ -58,3 +62,16 @@ def test_linefit_threads_do_not_change_labels():
     assert 0.05 < one.mean() < 0.95
     for threads in (2, 4):
         np.testing.assert_array_equal(ground.remove_ground(pts, GroundConfig(n_threads=threads))[0], one)
+
+
+def test_two_query_threads_give_the_reference_outputs():
+    """association.workers = 2 (threaded KD-tree queries) changes no output array of the pipeline."""
+    pair = make_pair(highway(3, seed=2, lidar_points=4_000, radar_static=150, n_ghosts=4), seed=2)
+    cfg = preset("released")
+    threaded = replace(cfg, association=replace(cfg.association, workers=2))
+    a, b = estimate_flow(pair, threaded), estimate_flow(pair, cfg.as_reference())
+    assert a.lidar_dynamic.any()
+    for f in fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            np.testing.assert_array_equal(x, y, err_msg=f.name)
