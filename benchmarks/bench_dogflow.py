@@ -1,14 +1,17 @@
 """Benchmark (not a test): DoGFlow per-stage time per frame pair, fast path vs the straightforward reference.
 
-Reference path = the same config with `as_reference()`: lsq_linear on every radar cluster, HDBSCAN on every
-clustering-input point, brute-force nearest neighbours everywhere. Both run on the same synthetic frame pair
-(~150k lidar points, ~3k radar points) in the same process, the HDBSCAN memo emptied before every run, the
-current scan's ground handed over as a sequence runner does (one ground segmentation per pair: the next
-scan's). The script prints per stage the best wall time of the repeats, their ratio and whether every array
-that stage produces is bit-identical; the stages other than HDBSCAN together; the whole pair against the
-`hdbscan` package's own time on that pair's clustering input (the floor); a rerun that finds the labels
-memoised; whether every array of the two outputs is bit-identical (and any difference). It never asserts
-a time. On a shared machine take the ratios, not the absolute times.
+Reference path = the same config with `as_reference()`: lsq_linear on every radar cluster, the `hdbscan`
+package's own fit on every clustering-input point, brute-force nearest neighbours everywhere (the fast path
+keeps the package's spanning tree and extracts the clusters with a compiled kernel). Both run on the same
+synthetic frame pair (~150k lidar points, ~3k radar points) in the same process, the HDBSCAN memo emptied
+before every run, the current scan's ground handed over as a sequence runner does (one ground
+segmentation per pair: the next scan's). The script prints per stage the best wall time of the repeats,
+their ratio and whether every array that stage produces is bit-identical; the stages other than HDBSCAN
+together; the whole pair against the `hdbscan` package's own time on that pair's clustering input, the
+part of it the pipeline keeps (its spanning tree: the floor now) and whether its labels are the
+pipeline's; a rerun that finds the labels memoised; whether every array of the two outputs is
+bit-identical (and any difference). It never asserts a time. On a shared machine take the ratios, not the
+absolute times.
 
     .venv/bin/python benchmarks/bench_dogflow.py [--repeat 3] [--ref-repeat 1] [--presets paper,released]
 """
@@ -32,6 +35,7 @@ import dogflow.stages.lidar_clustering as lidar_clustering
 from dogflow.config import DoGFlowConfig, preset
 from dogflow.pipeline import FlowEstimate, StageTimer, estimate_flow
 from dogflow.stages.ground import remove_ground
+from dogflow.stages.hdbscan_tree import single_linkage
 
 HDBSCAN = "8 HDBSCAN"
 
@@ -81,29 +85,36 @@ def _differing_arrays(a: FlowEstimate, b: FlowEstimate) -> list[str]:
     return [k for k in xa if not np.array_equal(xa[k], xb[k], equal_nan=xa[k].dtype.kind == "f")]
 
 
-def _hdbscan_floor(pair, cfg: DoGFlowConfig, est: FlowEstimate, repeat: int) -> float:  # type: ignore[no-untyped-def]
-    """Best seconds of `repeat` runs of the `hdbscan` package alone on this pair's clustering input (what
-    no pipeline calling it beats)."""
+def _hdbscan_floor(pair, cfg: DoGFlowConfig, est: FlowEstimate, repeat: int) -> tuple[float, float, bool]:
+    """On this pair's clustering input: best seconds of `repeat` runs of the `hdbscan` package's fit alone
+    (what no pipeline calling it beats), of its spanning tree + single-linkage tree alone (the part the
+    pipeline keeps), and whether the package's labels are the pipeline's bit for bit."""
     import hdbscan
 
     idx = np.flatnonzero(est.cluster_input)
     x = pair.current.lidar.points_m[idx]
     if cfg.lidar.use_intensity_feature:
         x = np.column_stack([x, pair.current.lidar.intensity[idx].astype(np.float64)])
-    best = np.inf
+    x = np.ascontiguousarray(x, np.float64)
+    fit = tree = np.inf
+    labels = np.zeros(0)
     for _ in range(repeat):
         start = time.perf_counter()
-        hdbscan.HDBSCAN(
+        labels = hdbscan.HDBSCAN(
             min_cluster_size=cfg.lidar.min_cluster_size,
             min_samples=cfg.lidar.min_samples,
             cluster_selection_epsilon=cfg.lidar.cluster_selection_epsilon_m,
             core_dist_n_jobs=1,
-        ).fit(x)
-        best = min(best, time.perf_counter() - start)
-    return best
+        ).fit_predict(x)
+        fit = min(fit, time.perf_counter() - start)
+        start = time.perf_counter()
+        single_linkage(x, cfg.lidar.min_samples or cfg.lidar.min_cluster_size)
+        tree = min(tree, time.perf_counter() - start)
+    same = cfg.lidar.scope == "all" and np.array_equal(labels, est.cluster_label[idx])
+    return fit, tree, same
 
 
-def _run(pair, cfg, repeat: int, ground) -> tuple[FlowEstimate, dict[str, float], float]:  # type: ignore[no-untyped-def]
+def _run(pair, cfg, repeat: int, ground) -> tuple[FlowEstimate, dict[str, float], float]:
     """Best wall time of `repeat` runs, per stage and in total (the least disturbed by other load)."""
     runs: list[dict[str, float]] = []
     totals = []
@@ -206,15 +217,19 @@ def main() -> None:
                 f"{'total':<22}{total_fast * 1e3:>10.1f}{total_ref * 1e3:>14.1f}"
                 f"{total_ref / total_fast:>8.1f}"
             )
-            floor = _hdbscan_floor(pair, cfg, fast, args.repeat)
+            floor, tree, labels_same = _hdbscan_floor(pair, cfg, fast, args.repeat)
             start = time.perf_counter()
             memo = estimate_flow(pair, cfg)  # labels of this input are memoised now
             rerun = time.perf_counter() - start
             same = np.array_equal(memo.flow_m, fast.flow_m)
             print(
                 f"hdbscan package alone on this input, best of {args.repeat}: {floor * 1e3:.1f} ms "
-                f"(pair / floor "
-                f"{total_fast / floor:.2f}); rerun with memoised labels {rerun * 1e3:.1f} ms, "
+                f"(pair / package {total_fast / floor:.2f}), of which its spanning + single-linkage tree "
+                f"{tree * 1e3:.1f} ms (kept by the pipeline); its labels "
+                f"{'bit-identical to' if labels_same else 'NOT compared with / differ from'} the pipeline's"
+            )
+            print(
+                f"rerun with memoised labels {rerun * 1e3:.1f} ms, "
                 f"flow {'bit-identical' if same else 'DIFFERS'}"
             )
             differing = _differing_arrays(fast, ref)
