@@ -195,6 +195,11 @@ def main() -> None:
             cfg = dataclasses.replace(cfg, lidar=dataclasses.replace(cfg.lidar, scope=args.scope))
             ground = remove_ground(pair.current.lidar.points_m, cfg.ground)  # the previous pair's
             fast, t_fast, total_fast = _run(pair, cfg, args.repeat, ground)
+            # the labels of this input are memoised now (the reference run empties the memo)
+            start = time.perf_counter()
+            memo = estimate_flow(pair, cfg)
+            rerun = time.perf_counter() - start
+            same = np.array_equal(memo.flow_m, fast.flow_m)
             ref, t_ref, total_ref = _run(pair, cfg.as_reference(), args.ref_repeat, ground)
             vel = fast.cluster_velocities
             print(
@@ -218,10 +223,6 @@ def main() -> None:
                 f"{total_ref / total_fast:>8.1f}"
             )
             floor, tree, labels_same = _hdbscan_floor(pair, cfg, fast, args.repeat)
-            start = time.perf_counter()
-            memo = estimate_flow(pair, cfg)  # labels of this input are memoised now
-            rerun = time.perf_counter() - start
-            same = np.array_equal(memo.flow_m, fast.flow_m)
             print(
                 f"hdbscan package alone on this input, best of {args.repeat}: {floor * 1e3:.1f} ms "
                 f"(pair / package {total_fast / floor:.2f}), of which its spanning + single-linkage tree "
