@@ -152,6 +152,10 @@ class AssociationConfig:
     neighbours: Literal["grid", "kdtree", "brute_force"] = bounded(
         "kdtree", choice("grid", "kdtree", "brute_force")
     )
+    # KD-tree query threads of the neighbour queries (association, noise filter, reassignment, Chamfer);
+    # each query is answered alone, so results do not depend on it; 2 gave no speed-up on the shared
+    # 2-core machine (docs/dogflow-configs.md, Speed) [ours]
+    workers: int = bounded(1, integer(1, 256))
     # the points whose farthest range is r_max when range_max_m is None: "scan" every lidar point;
     # "non_ground" [released] the non-ground points outside the ego box (what its association sees)
     range_max_points: Literal["scan", "non_ground"] = bounded("scan", choice("scan", "non_ground"))
@@ -175,6 +179,10 @@ class LidarClusteringConfig:
     # "all": HDBSCAN on every clustering input point, exactly as the method [paper, released]; "relevant":
     # only near seeds (a faster approximation, opt-in: it changes a few labels, see docs/dogflow-configs.md)
     scope: Literal["relevant", "all"] = bounded("all", choice("relevant", "all"))
+    # HDBSCAN's cluster extraction after the package's spanning tree: "compiled" (numba, the package's
+    # labels bit for bit, dogflow/stages/hdbscan_tree.py) or "package" (hdbscan.HDBSCAN.fit_predict, the
+    # reference) [ours]
+    extraction: Literal["compiled", "package"] = bounded("compiled", choice("compiled", "package"))
     # groups = components of occupied voxels of this size, 26-connected: any two points closer than this
     # share a group; must exceed cluster_selection_epsilon_m [ours]
     group_linkage_m: float = bounded(2.0, real("cluster_selection_epsilon_m", 100, lo_open=True, unit="m"))
@@ -221,12 +229,13 @@ class DoGFlowConfig:
 
     def as_reference(self) -> DoGFlowConfig:
         """The same method on the faithful straightforward path (per-cluster lsq_linear, HDBSCAN on every
-        non-ground point, brute-force neighbours): the benchmark's reference."""
+        non-ground point with the `hdbscan` package's own fit, brute-force neighbours): the benchmark's
+        reference."""
         return replace(
             self,
             velocity=replace(self.velocity, solver="per_cluster"),
             association=replace(self.association, neighbours="brute_force"),
-            lidar=replace(self.lidar, scope="all"),
+            lidar=replace(self.lidar, scope="all", extraction="package"),
         )
 
 
