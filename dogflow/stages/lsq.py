@@ -30,7 +30,9 @@ class ClusterVelocities:
 
     velocity_mps: (K, 3) float64 estimate in ego axes. size: (K,) int64 points per cluster.
     singular_values: (K, 3) float64 of A, descending (zero where the cluster has fewer than 3 rows).
-    rank: (K,) int64 numerical rank. condition: (K,) float64 σ1/σ3 (inf when rank < 3): how much worse
+    rank: (K,) int64 numerical rank (numpy's matrix_rank rule, cut eps max(rows, 3) σ1; the solve keeps
+    directions down to eps σ1, so a reported rank 2 can still carry a third direction of huge noise gain).
+    condition: (K,) float64 σ1/σ3 (inf when rank < 3): how much worse
     the least-observed direction is than the best. noise_gain: (K, 3) float64 standard deviation of the
     estimate along (radial, lateral, vertical) of the cluster centroid, per 1 m/s of Doppler noise
     (inf where unobservable): lateral velocity is unobservable when noise_gain[:, 1] is large.

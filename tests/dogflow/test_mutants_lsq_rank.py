@@ -1,8 +1,9 @@
 """dogflow.stages.lsq rank cut-off and the empty result (docs/testing.md).
 
-numpy's lstsq (rcond=-1) keeps singular values above eps max(M, N) s_max; with axis-aligned rows the
-singular values are the row norms, so a cluster with s = (10, 10, s3) keeps or drops its third direction
-by that rule, decided here by hand.
+The reported rank follows numpy's matrix_rank rule (singular values above eps max(M, N) s_max); the solve
+(lstsq, rcond=-1) keeps those above eps s_max, so for s3 between the two cut-offs the rank reads 2 while the
+solve still uses the third direction. With axis-aligned rows the singular values are the row norms, so the
+cases here, outside that gap, keep or drop the third direction by both rules, decided by hand.
 """
 
 import numpy as np
