@@ -126,6 +126,15 @@ def sweep_rays(
     )
 
 
+def sweep_rays_in_ego(lidar: MountedLidar) -> tuple[Array, Array]:
+    """The rays of `sweep_rays` in the ego frame, in its order: origins (N, 3) and unit directions (N, 3),
+    fixed per mounted lidar (the world rays are these moved by the ego's pose at each ray's time)."""
+    d_ego = _directions_in_ego(
+        lidar.spec, np.ascontiguousarray(lidar.ego_T_sensor[:3, :3], np.float64).tobytes()
+    ).reshape(-1, 3)
+    return np.broadcast_to(lidar.ego_T_sensor[:3, 3], d_ego.shape), d_ego
+
+
 @dataclass(frozen=True, eq=False)
 class Returns:
     """The strongest (or chosen) return of each ray before detection.

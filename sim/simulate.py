@@ -15,11 +15,12 @@ from dogflow.frame import ClutterKind, Frame, LidarScan, LidarTruth, RadarScan, 
 from sim.beam_footprint import beam_returns, require_clear_weather, spans_motions, subrays_of
 from sim.ego_body import with_ego_body
 from sim.groundtruth import lidar_truth
-from sim.lidar import LidarRays, Timing, detect, hard_target_returns, sweep_rays
+from sim.lidar import LidarRays, Timing, detect, hard_target_returns, sweep_rays, sweep_rays_in_ego
 from sim.materials import reflectivity_of
 from sim.motion import PosesAt, time_groups
 from sim.radar import RadarConfig, simulate_radars
 from sim.raycast import RayHits, make_caster
+from sim.raycast.base import EgoFrameRays
 from sim.rig import MountedLidar, Rig
 from sim.scene import Scene
 from sim.weather import CLEAR, Weather, apply_lidar_weather, extinction
@@ -81,6 +82,10 @@ class Simulator:
         self.caster = make_caster(self.scene, self.config.backend)
         self.footprint = any(m.spec.footprint_ring_subrays > 0 for m in rig.lidars)  # sim.beam_footprint
         require_clear_weather(self.footprint, self.config.weather.is_clear)
+        self._rays_in_ego: EgoFrameRays | None = None  # every lidar's rays in the ego frame, made once
+        if rig.lidars and not self.footprint:
+            origins, directions = zip(*map(sweep_rays_in_ego, rig.lidars), strict=True)
+            self._rays_in_ego = EgoFrameRays(np.concatenate(origins), np.concatenate(directions))
 
     @property
     def dt_s(self) -> float:
@@ -145,6 +150,7 @@ class Simulator:
             np.concatenate([r.directions for r in rays]),
             np.concatenate([r.times_s for r in rays]),
             np.concatenate(ranges),
+            self._rays_in_ego,  # fixed in the ego frame: the own body's candidates are culled there
         )
         cuts = np.cumsum([len(r) for r in rays])[:-1]
         parts = zip(*(np.split(getattr(hits, f.name), cuts) for f in dataclasses.fields(hits)), strict=True)

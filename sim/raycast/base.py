@@ -15,7 +15,11 @@ A backend only supplies a `MeshIntersector`: first hits of rays against a fixed 
   then makes one backend call per actor; the reference mode does it actor by actor in numpy. Each ray's
   hit does not depend on which other rays are cast with it, so both give the same hits bit for bit;
 - the ego's own body (objects flagged `ego_body`) is cast first, like an actor; only the rays it does not
-  stop go on to the world, so the own body occludes its sensors and blocked rays cost nothing more;
+  stop go on to the world, so the own body occludes its sensors and blocked rays cost nothing more. Every
+  ray starts inside its swept sphere, so without more knowledge every ray is its candidate; given the rays
+  in the ego frame as well (`EgoFrameRays`: a lidar's beams are fixed there), the fast mode tests only
+  the rays that meet the part's padded box in the ego frame: the tractor's is fixed, a hitched trailer's
+  turns about the kingpin by the articulation, bounded over the cast's times (`SceneCaster._own_body_rows`);
 - the hit distance is refined in float64 by intersecting the ray with the hit triangle's plane, so range
   precision at 300 m is that of float64, not of the backend's float32 (compiled in the fast mode).
 """
@@ -29,13 +33,15 @@ from typing import Protocol
 import numpy as np
 
 from dogflow.errors import InputError
+from sim.articulation import ArticulatedTrailer
 from sim.motion import PosesAt
-from sim.raycast.culling import AZIMUTH_BINS, DirectionBins, cone_test
+from sim.raycast.culling import AZIMUTH_BINS, DirectionBins, cone_test, leaf_boxes
 from sim.raycast.kernels import (
     bounds3,
     distinct_groups,
     near_in_body_numpy,
     near_pairs,
+    rays_meeting_boxes,
     refine_hits,
     swept_pairs,
 )
@@ -63,11 +69,32 @@ class RayHits:
         return self.object_index >= 0
 
 
+OWN_BODY_PAD_M = 0.01
+"""Pad of the own body's leaf boxes in the ego-frame candidate test: far above the rounding of world rays
+moved between frames (~1e-9 m) and of the backend's float32 rays near the own body (~1e-5 m), so a ray it
+leaves out cannot hit the part; below the 5 cm gap between the front corner lidars and the cab."""
+
+
+@dataclass(frozen=True, eq=False)
+class EgoFrameRays:
+    """A cast's rays in the ego frame: origins_m (N, 3) and unit directions (N, 3); the world rays are these
+    moved by the ego's pose at each ray's time (sim.lidar.sweep_rays_in_ego)."""
+
+    origins_m: Array
+    directions: Array
+
+
 class RayCaster(Protocol):
     def cast(
-        self, origins_m: Array, directions: Array, times_s: Array | float, max_range_m: Array | float
+        self,
+        origins_m: Array,
+        directions: Array,
+        times_s: Array | float,
+        max_range_m: Array | float,
+        in_ego: EgoFrameRays | None = None,
     ) -> RayHits:
-        """Cast world-frame rays, each at its own time; see RayHits."""
+        """Cast world-frame rays, each at its own time; see RayHits. in_ego: the same rays in the ego
+        frame (optional; a caster may use it to cull the own body's candidates, never to change a hit)."""
         ...
 
 
@@ -80,6 +107,7 @@ class MeshIntersector(Protocol):
 
 
 MODES = ("fast", "reference")
+
 
 IntersectorFactory = Callable[[Sequence[tuple[Array, Array]]], MeshIntersector]
 """Builds an intersector from [(vertices (V, 3) float64, faces (F, 3) int32), ...]."""
@@ -185,6 +213,20 @@ def _distinct(g: Array) -> tuple[Array, Array]:
     return values, inverse
 
 
+@dataclass(frozen=True, eq=False)
+class _OwnBodyPart:
+    """Where an own-body mesh (moving slot `slot`; body-frame box (2, 3) and the leaf boxes (L, 2, 3) of
+    its triangles) lies in the ego frame: fixed (hitch None: it moves with the ego), or a trailer on the
+    ego's fifth wheel turned about the kingpin by minus its articulation; reach_m: the horizontal distance
+    from the kingpin to its farthest vertex."""
+
+    slot: int
+    box: Array
+    leaves: Array
+    hitch: ArticulatedTrailer | None = None
+    reach_m: float = 0.0
+
+
 class SceneCaster:
     """Backend-independent ray casting against a Scene (see the module docstring).
 
@@ -238,16 +280,77 @@ class SceneCaster:
             PosesAt.of(scene.objects[i].motion, np.zeros(1)).rotation is not None  # type: ignore[arg-type]
             for i in self._actors
         )
+        self._own_parts = [p for p in map(self._own_body_part, self._ego_slots) if p is not None]
+        self._fixed_rows: dict[tuple[int, int], tuple[EgoFrameRays, Array]] = {}  # the last rays' rows
+
+    def _own_body_part(self, slot: int) -> _OwnBodyPart | None:
+        """How own-body mesh `slot` sits in the ego frame, when that is known exactly (else None)."""
+        obj = self.scene.objects[self._actors[slot]]
+        v = obj.asset.vertices_m
+        leaves = leaf_boxes(v, obj.asset.faces)
+        if obj.motion is self.scene.ego:
+            return _OwnBodyPart(slot, self._boxes[slot], leaves)
+        trailer = obj.motion
+        if isinstance(trailer, ArticulatedTrailer) and trailer.tractor is self.scene.ego:
+            reach = float(np.hypot(v[:, 0] - trailer.centre_behind_kingpin_m, v[:, 1]).max())  # kingpin: +x
+            return _OwnBodyPart(slot, self._boxes[slot], leaves, trailer, reach)
+        return None
+
+    def _own_body_rows(self, in_ego: EgoFrameRays, times: Array) -> dict[int, Array]:
+        """Per own-body slot, the rows (ascending) of the rays that may reach it: those whose ego-frame
+        ray meets one of its leaf boxes padded by OWN_BODY_PAD_M (a trailer's: at its mid articulation
+        over the cast's distinct times, padded further by the farthest a vertex turns from there). A fixed
+        part's rows depend on the rays alone: made once per EgoFrameRays."""
+        out = {}
+        for part in self._own_parts:
+            cos, sin, centre, pad = 1.0, 0.0, np.zeros(3), OWN_BODY_PAD_M
+            if part.hitch is None:
+                key = (id(in_ego), part.slot)
+                if self._fixed_rows.get(key, (None,))[0] is not in_ego:
+                    rows = rays_meeting_boxes(
+                        in_ego.origins_m,
+                        in_ego.directions,
+                        np.inf,
+                        cos,
+                        sin,
+                        centre,
+                        part.box,
+                        part.leaves,
+                        pad,
+                    )
+                    self._fixed_rows[key] = (in_ego, rows)
+                out[part.slot] = self._fixed_rows[key][1]
+                continue
+            heading = -part.hitch.articulation_rad(times)  # the trailer's heading in the ego frame
+            lo, hi = float(heading.min()), float(heading.max())
+            mid = 0.5 * (lo + hi)
+            cos, sin = float(np.cos(mid)), float(np.sin(mid))
+            back = part.hitch.centre_behind_kingpin_m
+            centre = np.array([part.hitch.hitch_x_m - back * cos, -back * sin, 0.0])
+            pad += part.reach_m * 0.5 * (hi - lo)  # a vertex turned by angle a moves <= reach * a
+            out[part.slot] = rays_meeting_boxes(
+                in_ego.origins_m, in_ego.directions, np.inf, cos, sin, centre, part.box, part.leaves, pad
+            )
+        return out
 
     def cast(
-        self, origins_m: Array, directions: Array, times_s: Array | float, max_range_m: Array | float
+        self,
+        origins_m: Array,
+        directions: Array,
+        times_s: Array | float,
+        max_range_m: Array | float,
+        in_ego: EgoFrameRays | None = None,
     ) -> RayHits:
+        """See RayCaster.cast; in_ego: the same rays in the ego frame, which lets the fast mode cull the
+        own body's candidates once per part (the hits are the same with or without it)."""
         origins_m = np.asarray(origins_m, dtype=np.float64)
         directions = np.asarray(directions, dtype=np.float64)
         n = len(origins_m)
         times = np.broadcast_to(np.asarray(times_s, dtype=np.float64), (n,))
         tmax = np.broadcast_to(np.asarray(max_range_m, dtype=np.float64), (n,))
         _check_rays(origins_m, directions, times, tmax)
+        if in_ego is not None and (in_ego.origins_m.shape != (n, 3) or in_ego.directions.shape != (n, 3)):
+            raise InputError(f"ego-frame rays must have shape ({n}, 3), as the world rays")
         best = np.array(tmax, dtype=np.float64)
         obj = np.full(n, -1, dtype=np.int32)
         tri = np.full(n, -1, dtype=np.int32)
@@ -259,7 +362,10 @@ class SceneCaster:
         rays = _Rays(origins_m, directions, np.ascontiguousarray(directions, dtype=np.float32), group)
         poses: dict[int, ActorPoses] = {}
         if self._ego_slots:
-            poses = self._cast_moving(self._ego_slots, rays, distinct_times, best, obj, tri)
+            known = {}
+            if in_ego is not None and self.mode == "fast" and not self._tilted:
+                known = self._own_body_rows(in_ego, distinct_times)
+            poses = self._cast_moving(self._ego_slots, rays, distinct_times, best, obj, tri, known)
         open_rows = np.flatnonzero(obj < 0)  # rays the own body did not stop
         if len(open_rows) == n:
             poses.update(self._cast_world(rays, distinct_times, best, obj, tri))
@@ -282,16 +388,24 @@ class SceneCaster:
         return self._cast_moving(self._actor_slots, rays, times, best, obj, tri)
 
     def _cast_moving(
-        self, slots: list[int], rays: _Rays, times: Array, best: Array, obj: Array, tri: Array
+        self,
+        slots: list[int],
+        rays: _Rays,
+        times: Array,
+        best: Array,
+        obj: Array,
+        tri: Array,
+        known: dict[int, Array] | None = None,
     ) -> dict[int, ActorPoses]:
         """Cast the rays that may reach each moving mesh `slots` (into the moving indices), in slot order
-        (a later mesh only replaces a hit it is nearer than); returns the poses used, by object index."""
+        (a later mesh only replaces a hit it is nearer than); returns the poses used, by object index.
+        known: per slot, a superset of the rows that can reach it (fast mode; `_own_body_rows`)."""
         reached = self._reachable(slots, rays, times, float(best.max()))
         if len(reached.slots) == 0:
             return {}
         if self.mode == "reference" or self._tilted:
             return self._cast_each(reached, rays, times, best, obj, tri)
-        return self._cast_batched(reached, rays, times, best, obj, tri)
+        return self._cast_batched(reached, rays, times, best, obj, tri, known or {})
 
     def _reachable(self, slots: list[int], rays: _Rays, times: Array, reach_m: float) -> _Reached:
         """The meshes whose bounding sphere, swept over the rays' time span, the rays can reach within
@@ -374,17 +488,37 @@ class SceneCaster:
         best: Array,
         obj: Array,
         tri: Array,
+        known: dict[int, Array],
     ) -> dict[int, ActorPoses]:
-        """Every reached mesh at once: candidates, their time groups, sphere test and body-frame rays in
-        compiled passes; the poses evaluated once per mesh at its candidates' times; then one backend call
-        per mesh in slot order, each ray's far limit its nearest hit so far."""
+        """Every reached mesh at once: candidates (for a mesh in `known`, among its known rows), their time
+        groups, sphere test and body-frame rays in compiled passes; the poses evaluated once per mesh at
+        its candidates' times; then one backend call per mesh in slot order, each ray's far limit its
+        nearest hit so far."""
         first_bin, span = DirectionBins.azimuth_windows(reached.axes, reached.cos_half, reached.inside)
         if np.all(span >= AZIMUTH_BINS):  # the own body: every ray, no buckets needed
             order, start = np.zeros(0, np.int64), np.zeros(AZIMUTH_BINS + 1, np.int64)
         else:
             order, start = rays.bins.order, rays.bins.start
+        known_lo, known_hi = np.full(len(span), -1, np.int64), np.full(len(span), -1, np.int64)
+        known_rows = [np.zeros(0, np.int64)]
+        for row, k in enumerate(reached.slots.tolist()):
+            if k in known:
+                known_lo[row] = sum(map(len, known_rows))
+                known_rows.append(known[k])
+                known_hi[row] = known_lo[row] + len(known[k])
         offsets, rows = swept_pairs(
-            rays.o, rays.d, order, start, first_bin, span, reached.centres, reached.swept, best
+            rays.o,
+            rays.d,
+            order,
+            start,
+            first_bin,
+            span,
+            reached.centres,
+            reached.swept,
+            best,
+            known_lo,
+            known_hi,
+            np.concatenate(known_rows),
         )
         local, flat_groups, group_offsets = distinct_groups(rows, offsets, rays.group, len(times))
         meshes = np.flatnonzero(np.diff(offsets) > 0)

@@ -54,3 +54,24 @@ def cone_test(d32: Array, rows: Array, axis: Array, cos_half: float) -> Array:
     """(M,) bool: directions d32[rows] within the cone (float32 dot product, the exhaustive test's rule)."""
     cosines = np.take(d32, rows, axis=0) @ axis.astype(np.float32)
     return cosines >= np.float32(cos_half - COS_MARGIN)
+
+
+def leaf_boxes(vertices: Array, faces: Array, leaf_triangles: int = 8) -> Array:
+    """Boxes (L, 2, 3) (min, max corners) that together hold every triangle of a mesh (vertices (V, 3),
+    faces (F, 3)): the triangles split at the median centroid along the longest axis until at most
+    leaf_triangles remain, each leaf boxed. A ray that meets no box cannot meet the mesh."""
+    tri = vertices[faces]
+    lo, hi, centroid = tri.min(1), tri.max(1), tri.mean(1)
+    boxes = []
+    stack = [np.arange(len(faces))]
+    while stack:
+        rows = stack.pop()
+        if len(rows) <= leaf_triangles:
+            boxes.append([lo[rows].min(0), hi[rows].max(0)])
+            continue
+        c = centroid[rows]
+        axis = int(np.argmax(c.max(0) - c.min(0)))
+        order = rows[np.argsort(c[:, axis], kind="stable")]
+        half = len(order) // 2
+        stack += [order[:half], order[half:]]
+    return np.array(boxes, dtype=np.float64).reshape(-1, 2, 3)

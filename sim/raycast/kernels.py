@@ -63,6 +63,9 @@ def swept_pairs(
     centre: Array,
     swept: Array,
     best: Array,
+    known_lo: Array,
+    known_hi: Array,
+    known_rows: Array,
 ) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against numpy in the tests
     """Candidate rays of R moving meshes at once, as CSR: offsets (R + 1,) and rows (in bucket order;
     every ray's result is independent of the order it is cast in).
@@ -70,7 +73,9 @@ def swept_pairs(
     o, d: (N, 3) float64 rays; order / start: their azimuth buckets (sim.raycast.culling). Mesh r takes
     the rays of its bin_span[r] buckets from first_bin[r] (wrapping) that meet its swept bounding sphere
     (centre (R, 3), radius swept (R,), padded by SWEPT_PAD_M) before their nearest hit so far best (N,),
-    each from its own origin: every ray that can meet the mesh at its own time, and few others.
+    each from its own origin: every ray that can meet the mesh at its own time, and few others. A mesh
+    whose candidates are known beforehand (the own body, `rays_meeting_box`: known_lo[r] >= 0) tests only
+    the rays known_rows[known_lo[r]:known_hi[r]] (ascending), not its buckets.
     """
     n, n_bins, meshes = len(o), len(start) - 1, len(first_bin)
     rows = np.empty(max(n, 1024), np.int64)  # grown by doubling: memory follows the pairs found
@@ -79,12 +84,16 @@ def swept_pairs(
     for r in range(meshes):
         c0, c1, c2 = centre[r, 0], centre[r, 1], centre[r, 2]
         rad = swept[r] + SWEPT_PAD_M
-        every = bin_span[r] >= n_bins  # every bucket: run over the rays in their own order
+        known = known_lo[r] >= 0
+        every = known or bin_span[r] >= n_bins  # every bucket: run over the rays in their own order
         for step in range(1 if every else bin_span[r]):
             b = first_bin[r] + step
             b = b - n_bins if b >= n_bins else b
-            for j in range(0 if every else start[b], n if every else start[b + 1]):
-                i = j if every else order[j]
+            lo, hi = (0, n) if every else (start[b], start[b + 1])
+            if known:
+                lo, hi = known_lo[r], known_hi[r]
+            for j in range(lo, hi):
+                i = known_rows[j] if known else (j if every else order[j])
                 w0, w1, w2 = c0 - o[i, 0], c1 - o[i, 1], c2 - o[i, 2]
                 along = w0 * d[i, 0] + w1 * d[i, 1] + w2 * d[i, 2]
                 if along < -rad or along - rad > best[i]:
@@ -153,12 +162,21 @@ def _meets_box(
     o0: float, o1: float, o2: float, d0: float, d1: float, d2: float, box: Array, t_far: float
 ) -> bool:  # pragma: no cover - compiled
     """Whether the ray o + t d, 0 <= t <= t_far, meets the box (2, 3) (min, max corners) padded by
-    BOX_PAD_M (slab test; an axis the ray runs parallel to needs the origin inside that slab)."""
+    BOX_PAD_M (`_meets_padded_box`)."""
+    return _meets_padded_box(o0, o1, o2, d0, d1, d2, box, t_far, BOX_PAD_M)
+
+
+@numba.njit(cache=True, nogil=True)
+def _meets_padded_box(
+    o0: float, o1: float, o2: float, d0: float, d1: float, d2: float, box: Array, t_far: float, pad: float
+) -> bool:  # pragma: no cover - compiled
+    """Whether the ray o + t d, 0 <= t <= t_far, meets the box (2, 3) (min, max corners) padded by pad
+    (slab test; an axis the ray runs parallel to needs the origin inside that slab)."""
     t0, t1 = 0.0, t_far
     for axis in range(3):
         o = o0 if axis == 0 else (o1 if axis == 1 else o2)
         d = d0 if axis == 0 else (d1 if axis == 1 else d2)
-        lo, hi = box[0, axis] - BOX_PAD_M, box[1, axis] + BOX_PAD_M
+        lo, hi = box[0, axis] - pad, box[1, axis] + pad
         if abs(d) < 1e-12:
             if o < lo or o > hi:
                 return False
@@ -170,6 +188,39 @@ def _meets_box(
         if t0 > t1:
             return False
     return True
+
+
+@numba.njit(cache=True, nogil=True)
+def rays_meeting_boxes(
+    o: Array,
+    d: Array,
+    t_far: float,
+    cos: float,
+    sin: float,
+    centre: Array,
+    outer: Array,
+    leaves: Array,
+    pad: float,
+) -> Array:  # pragma: no cover - compiled; checked against an independent test in the tests
+    """Rows (K,) ascending of the rays o + t d (N, 3), 0 <= t <= t_far, that meet one of the boxes leaves
+    (L, 2, 3) inside the box outer (2, 3) (min, max corners) of a body placed at heading (cos, sin) and
+    centre (3,) in the rays' frame, every box padded by pad (the own body's candidates from the rays in
+    the ego frame, SceneCaster._own_body_rows)."""
+    rows = np.empty(len(o), np.int64)
+    k = 0
+    for i in range(len(o)):
+        p0, p1, p2 = o[i, 0] - centre[0], o[i, 1] - centre[1], o[i, 2] - centre[2]
+        d0, d1, d2 = d[i, 0], d[i, 1], d[i, 2]
+        bo0, bo1 = cos * p0 + sin * p1, cos * p1 - sin * p0
+        bd0, bd1 = cos * d0 + sin * d1, cos * d1 - sin * d0
+        if not _meets_padded_box(bo0, bo1, p2, bd0, bd1, d2, outer, t_far, pad):
+            continue
+        for leaf in range(len(leaves)):
+            if _meets_padded_box(bo0, bo1, p2, bd0, bd1, d2, leaves[leaf], t_far, pad):
+                rows[k] = i
+                k += 1
+                break
+    return rows[:k]
 
 
 @numba.njit(cache=True, nogil=True)
