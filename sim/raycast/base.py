@@ -179,6 +179,7 @@ class _Rays:
     def __init__(self, o: Array, d: Array, d32: Array, group: Array):
         self.o, self.d, self.d32, self.group = o, d, d32, group
         self._bins: DirectionBins | None = None
+        self._by_bin: Array | None = None
 
     def __len__(self) -> int:
         return len(self.o)
@@ -192,6 +193,14 @@ class _Rays:
         if self._bins is None:
             self._bins = DirectionBins(self.d32)
         return self._bins
+
+    @property
+    def by_bin(self) -> Array:
+        """(N, 6) origins and directions in bucket order (the culling kernel reads them in sequence)."""
+        if self._by_bin is None:
+            order = self.bins.order
+            self._by_bin = np.concatenate([np.take(self.o, order, 0), np.take(self.d, order, 0)], axis=1)
+        return self._by_bin
 
 
 def time_groups_of_runs(t: Array) -> tuple[Array, Array]:
@@ -497,8 +506,9 @@ class SceneCaster:
         first_bin, span = DirectionBins.azimuth_windows(reached.axes, reached.cos_half, reached.inside)
         if np.all(span >= AZIMUTH_BINS):  # the own body: every ray, no buckets needed
             order, start = np.zeros(0, np.int64), np.zeros(AZIMUTH_BINS + 1, np.int64)
+            by_bin = np.zeros((0, 6))
         else:
-            order, start = rays.bins.order, rays.bins.start
+            order, start, by_bin = rays.bins.order, rays.bins.start, rays.by_bin
         known_lo, known_hi = np.full(len(span), -1, np.int64), np.full(len(span), -1, np.int64)
         known_rows = [np.zeros(0, np.int64)]
         for row, k in enumerate(reached.slots.tolist()):
@@ -509,6 +519,7 @@ class SceneCaster:
         offsets, rows = swept_pairs(
             rays.o,
             rays.d,
+            by_bin,
             order,
             start,
             first_bin,

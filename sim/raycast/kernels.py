@@ -56,6 +56,7 @@ SWEPT_PAD_M = 1e-6  # float64 rounding of the swept-sphere test, far below any m
 def swept_pairs(
     o: Array,
     d: Array,
+    od_by_bin: Array,
     order: Array,
     start: Array,
     first_bin: Array,
@@ -70,12 +71,13 @@ def swept_pairs(
     """Candidate rays of R moving meshes at once, as CSR: offsets (R + 1,) and rows (in bucket order;
     every ray's result is independent of the order it is cast in).
 
-    o, d: (N, 3) float64 rays; order / start: their azimuth buckets (sim.raycast.culling). Mesh r takes
+    o, d: (N, 3) float64 rays; order / start: their azimuth buckets (sim.raycast.culling), od_by_bin
+    (N, 6) the rays' origins and directions in bucket order (read in sequence, not gathered). Mesh r takes
     the rays of its bin_span[r] buckets from first_bin[r] (wrapping) that meet its swept bounding sphere
     (centre (R, 3), radius swept (R,), padded by SWEPT_PAD_M) before their nearest hit so far best (N,),
     each from its own origin: every ray that can meet the mesh at its own time, and few others. A mesh
-    whose candidates are known beforehand (the own body, `rays_meeting_box`: known_lo[r] >= 0) tests only
-    the rays known_rows[known_lo[r]:known_hi[r]] (ascending), not its buckets.
+    whose candidates are known beforehand (the own body, `rays_meeting_boxes`: known_lo[r] >= 0) tests
+    only the rays known_rows[known_lo[r]:known_hi[r]] (ascending), not its buckets.
     """
     n, n_bins, meshes = len(o), len(start) - 1, len(first_bin)
     rows = np.empty(max(n, 1024), np.int64)  # grown by doubling: memory follows the pairs found
@@ -93,18 +95,27 @@ def swept_pairs(
             if known:
                 lo, hi = known_lo[r], known_hi[r]
             for j in range(lo, hi):
-                i = known_rows[j] if known else (j if every else order[j])
-                w0, w1, w2 = c0 - o[i, 0], c1 - o[i, 1], c2 - o[i, 2]
-                along = w0 * d[i, 0] + w1 * d[i, 1] + w2 * d[i, 2]
-                if along < -rad or along - rad > best[i]:
+                if every:
+                    i = known_rows[j] if known else j
+                    o0, o1, o2, d0, d1, d2 = o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2]
+                else:
+                    i = -1  # looked up once the ray passes the sphere test
+                    o0, o1, o2 = od_by_bin[j, 0], od_by_bin[j, 1], od_by_bin[j, 2]
+                    d0, d1, d2 = od_by_bin[j, 3], od_by_bin[j, 4], od_by_bin[j, 5]
+                w0, w1, w2 = c0 - o0, c1 - o1, c2 - o2
+                along = w0 * d0 + w1 * d1 + w2 * d2
+                if along < -rad or (w0 * w0 + w1 * w1 + w2 * w2) - along * along > rad * rad:
                     continue
-                if (w0 * w0 + w1 * w1 + w2 * w2) - along * along <= rad * rad:
-                    if k == len(rows):
-                        grown = np.empty(2 * len(rows), np.int64)
-                        grown[:k] = rows[:k]
-                        rows = grown
-                    rows[k] = i
-                    k += 1
+                if i < 0:
+                    i = order[j]
+                if along - rad > best[i]:
+                    continue
+                if k == len(rows):
+                    grown = np.empty(2 * len(rows), np.int64)
+                    grown[:k] = rows[:k]
+                    rows = grown
+                rows[k] = i
+                k += 1
         offsets[r + 1] = k
     return offsets, rows[:k]
 

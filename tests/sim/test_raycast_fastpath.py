@@ -52,7 +52,11 @@ def test_bucketed_swept_sphere_candidates_are_every_ray_meeting_the_sphere():
     cos_half = np.sqrt(1.0 - np.minimum(bound / np.where(inside, 1.0, dist), 1.0) ** 2)
     bins = DirectionBins(d.astype(np.float32))
     first, span = bins.azimuth_windows(axes / dist[:, None], cos_half, inside)
-    offsets, rows = swept_pairs(o, d, bins.order, bins.start, first, span, centres, radii, best)
+    by_bin = np.concatenate([o[bins.order], d[bins.order]], axis=1)
+    none = np.full(len(centres), -1, np.int64)
+    offsets, rows = swept_pairs(
+        o, d, by_bin, bins.order, bins.start, first, span, centres, radii, best, none, none, none[:0]
+    )
     for r in range(len(centres)):
         w = centres[r] - o
         along = np.sum(w * d, axis=1)
@@ -60,6 +64,17 @@ def test_bucketed_swept_sphere_candidates_are_every_ray_meeting_the_sphere():
         expected = np.flatnonzero(meets & (along - radii[r] <= best))
         np.testing.assert_array_equal(np.sort(rows[offsets[r] : offsets[r + 1]]), expected)
     assert 0 < len(rows) < len(centres) * n / 4
+    # known candidates (the own body's): only those rows are tested, in their order
+    known = np.sort(rng.choice(n, n // 3, replace=False))
+    lo, hi = np.full(len(centres), -1, np.int64), np.full(len(centres), -1, np.int64)
+    lo[::2], hi[::2] = 0, len(known)
+    offsets_k, rows_k = swept_pairs(
+        o, d, by_bin, bins.order, bins.start, first, span, centres, radii, best, lo, hi, known
+    )
+    for r in range(len(centres)):
+        mine = rows[offsets[r] : offsets[r + 1]]
+        expected = known[np.isin(known, mine)] if r % 2 == 0 else mine
+        np.testing.assert_array_equal(rows_k[offsets_k[r] : offsets_k[r + 1]], expected)
 
 
 def test_compiled_sphere_test_and_body_transform_equal_numpy_bit_for_bit():
