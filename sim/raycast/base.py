@@ -39,6 +39,7 @@ from sim.raycast.culling import AZIMUTH_BINS, DirectionBins, cone_test, leaf_box
 from sim.raycast.kernels import (
     bounds3,
     distinct_groups,
+    gather_rays,
     near_in_body_numpy,
     near_pairs,
     rays_meeting_boxes,
@@ -198,8 +199,7 @@ class _Rays:
     def by_bin(self) -> Array:
         """(N, 6) origins and directions in bucket order (the culling kernel reads them in sequence)."""
         if self._by_bin is None:
-            order = self.bins.order
-            self._by_bin = np.concatenate([np.take(self.o, order, 0), np.take(self.d, order, 0)], axis=1)
+            self._by_bin = gather_rays(self.o, self.d, self.bins.order)
         return self._by_bin
 
 

@@ -121,6 +121,17 @@ def swept_pairs(
 
 
 @numba.njit(cache=True, nogil=True)
+def gather_rays(o: Array, d: Array, order: Array) -> Array:  # pragma: no cover - compiled; tested
+    """(M, 6) origins and directions of the rays order (M,) of o, d (N, 3), side by side (one pass)."""
+    out = np.empty((len(order), 6))
+    for j in range(len(order)):
+        i = order[j]
+        out[j, 0], out[j, 1], out[j, 2] = o[i, 0], o[i, 1], o[i, 2]
+        out[j, 3], out[j, 4], out[j, 5] = d[i, 0], d[i, 1], d[i, 2]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def bounds3(p: Array) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against numpy
     """Per-axis minimum and maximum (3,) of points p (N, 3), N >= 1, in one pass (numpy's min / max over
     axis 0 of an (N, 3) array stride through it; min and max are exact, so the same values)."""

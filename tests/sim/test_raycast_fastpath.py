@@ -17,6 +17,7 @@ from sim.raycast.kernels import (
     BOX_PAD_M,
     _meets_box,
     distinct_groups,
+    gather_rays,
     near_in_body_numpy,
     near_pairs,
     swept_pairs,
@@ -52,7 +53,8 @@ def test_bucketed_swept_sphere_candidates_are_every_ray_meeting_the_sphere():
     cos_half = np.sqrt(1.0 - np.minimum(bound / np.where(inside, 1.0, dist), 1.0) ** 2)
     bins = DirectionBins(d.astype(np.float32))
     first, span = bins.azimuth_windows(axes / dist[:, None], cos_half, inside)
-    by_bin = np.concatenate([o[bins.order], d[bins.order]], axis=1)
+    by_bin = gather_rays(o, d, bins.order)
+    np.testing.assert_array_equal(by_bin, np.concatenate([o[bins.order], d[bins.order]], axis=1))
     none = np.full(len(centres), -1, np.int64)
     offsets, rows = swept_pairs(
         o, d, by_bin, bins.order, bins.start, first, span, centres, radii, best, none, none, none[:0]

@@ -92,7 +92,9 @@ def test_cast_with_the_rays_in_the_ego_frame_has_the_same_hits(convoy, turn):
     t = sim.frame_time_s(5)
     rays = [sweep_rays(m, sim.scene.ego, t, convoy.config.timing) for m in convoy.rig.lidars]
     args = [np.concatenate([getattr(r, f) for r in rays]) for f in ("origins_m", "directions", "times_s")]
-    tmax = np.concatenate([np.full(len(r), m.spec.max_range_m) for r, m in zip(rays, convoy.rig.lidars)])
+    tmax = np.concatenate(
+        [np.full(len(r), m.spec.max_range_m) for r, m in zip(rays, convoy.rig.lidars, strict=True)]
+    )
     in_ego = sim._rays_in_ego
     assert in_ego is not None
     # the ego-frame rays are the world rays moved by the ego pose at their times
