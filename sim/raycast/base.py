@@ -46,6 +46,7 @@ from sim.raycast.kernels import (
     refine_hits,
     swept_pairs,
 )
+from sim.raycast.sweep import CruisingSpheres, is_cruising
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -290,6 +291,16 @@ class SceneCaster:
             for i in self._actors
         )
         self._own_parts = [p for p in map(self._own_body_part, self._ego_slots) if p is not None]
+        # the fast mode sweeps the spheres of every cruising mesh at once (sim.raycast.sweep)
+        motions = [scene.objects[i].motion for i in self._actors]
+        cruising = [k for k, m in enumerate(motions) if m is not None and is_cruising(m)]
+        self._cruise_row = np.full(len(self._actors), -1, np.int64)
+        self._cruise_row[cruising] = np.arange(len(cruising))
+        self._cruising = CruisingSpheres(
+            [motions[k] for k in cruising],  # type: ignore[misc]
+            self._body_centres[cruising],
+            self._radii[cruising],
+        )
         self._fixed_rows: dict[tuple[int, int], tuple[EgoFrameRays, Array]] = {}  # the last rays' rows
 
     def _own_body_part(self, slot: int) -> _OwnBodyPart | None:
@@ -436,10 +447,18 @@ class SceneCaster:
 
     def _sweep(self, slots: list[int], t_lo: float, t_hi: float) -> tuple[Array, Array]:
         """Bounding spheres of the meshes `slots` swept over [t_lo, t_hi]: centres (S, 3) at mid-time,
-        radii (S,) grown by the farthest the centre can move in half the span."""
+        radii (S,) grown by the farthest the centre can move in half the span (fast mode: the cruising
+        meshes' all at once, sim.raycast.sweep)."""
         t_mid, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
         centres, swept = np.empty((len(slots), 3)), np.empty(len(slots))
-        for row, k in enumerate(slots):
+        each = list(enumerate(slots))
+        if self.mode == "fast" and len(self._cruising.radius):  # every cruising mesh in array operations
+            cruise = self._cruise_row[slots]
+            rows = np.flatnonzero(cruise >= 0)
+            all_centres, all_swept = self._cruising.swept(t_lo, t_hi)
+            centres[rows], swept[rows] = all_centres[cruise[rows]], all_swept[cruise[rows]]
+            each = [(row, slots[row]) for row in np.flatnonzero(cruise < 0).tolist()]
+        for row, k in each:
             motion = self.scene.objects[self._actors[k]].motion
             assert motion is not None
             body_centre, radius = self._spheres[k]

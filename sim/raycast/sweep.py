@@ -1,0 +1,67 @@
+"""Bounding spheres of moving meshes swept over a cast's time span, for every cruising mesh at once.
+
+A mesh whose bounding sphere (body centre b, radius r) rides a motion with speed at most v and yaw rate
+at most w stays, over [t_mid - h, t_mid + h], within r + (v + w |b|) h of where its centre is at t_mid
+(SceneCaster._sweep, one motion at a time). A cruising rigid motion (sim.motion.RigidMotion without
+acceleration: constant body velocity u + i v, vertical speed v_z and yaw rate w from heading psi0 at
+position p0) has that centre in closed form,
+
+    c(t) = p0 + e^{i psi0} (u + i v) I0(t) + R(psi0 + w t) b,   I0(t) = t e^{i w t / 2} sinc(w t / 2 pi),
+
+(RigidMotion.center_m's I0; z: z0 + v_z t + b_z) and a constant speed, so the spheres of all such meshes
+are a few array operations instead of two motion calls per mesh. The values agree with the per-motion
+ones to float64 rounding (~1e-12 m at km), far inside the swept test's pad (kernels.SWEPT_PAD_M): the
+sphere is a conservative cull, so the hits are the same.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from sim.motion import BodyMotion, RigidMotion
+
+Array = np.ndarray
+
+
+def is_cruising(motion: BodyMotion) -> bool:
+    """A rigid planar motion without acceleration (exactly the type: subclasses may move otherwise)."""
+    return type(motion) is RigidMotion and motion.accel_mps2 == 0.0
+
+
+class CruisingSpheres:
+    """The swept bounding spheres of K cruising meshes: motions (K,) (`is_cruising`), body centres
+    (K, 3) and radii (K,) of their bounding spheres."""
+
+    def __init__(self, motions: Sequence[RigidMotion], body_centres: Array, radii: Array):
+        self.p0 = np.array([m.position_m for m in motions], dtype=np.float64).reshape(-1, 3)
+        self.yaw = np.array([m.yaw_rad for m in motions], dtype=np.float64)
+        self.yaw_rate = np.array([m.yaw_rate_radps for m in motions], dtype=np.float64)
+        v = np.array([m.velocity_body_mps for m in motions], dtype=np.float64).reshape(-1, 3)
+        self.v_xy = (v[:, 0] + 1j * v[:, 1]) * np.exp(1j * self.yaw)  # world horizontal velocity at t = 0
+        self.v_z = v[:, 2]
+        self.body_centre = np.asarray(body_centres, dtype=np.float64).reshape(-1, 3)
+        # radius plus the growth rate: speed (constant) plus the yaw rate's swing of the sphere's centre
+        self.radius = np.asarray(radii, dtype=np.float64)
+        self.growth = np.linalg.norm(v, axis=1) + np.abs(self.yaw_rate) * np.linalg.norm(
+            self.body_centre, axis=1
+        )
+
+    def swept(self, t_lo: float, t_hi: float) -> tuple[Array, Array]:
+        """Centres (K, 3) at mid-time and radii (K,) of the spheres swept over [t_lo, t_hi]."""
+        t, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
+        x = 0.5 * self.yaw_rate * t
+        i0 = t * np.exp(1j * x) * np.sinc(x / np.pi)
+        xy = self.v_xy * i0
+        psi = self.yaw + self.yaw_rate * t
+        c, s = np.cos(psi), np.sin(psi)
+        b = self.body_centre
+        centres = np.column_stack(
+            [
+                self.p0[:, 0] + xy.real + (c * b[:, 0] - s * b[:, 1]),
+                self.p0[:, 1] + xy.imag + (s * b[:, 0] + c * b[:, 1]),
+                self.p0[:, 2] + self.v_z * t + b[:, 2],
+            ]
+        )
+        return centres, self.radius + self.growth * half

@@ -1,0 +1,86 @@
+"""The swept bounding spheres of every cruising mesh at once (sim.raycast.sweep): they hold the sphere at
+every time of the span (checked against the motions themselves), and a caster using them casts the same
+hits as the reference caster, for a crowd of cruising, turning, braking and accelerating cars."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from scenarios.build import build
+from scenarios.spec import load_scenario
+from sim import assets
+from sim.lidar import sweep_rays
+from sim.motion import RigidMotion
+from sim.raycast.embree import EmbreeCaster
+from sim.raycast.sweep import CruisingSpheres, is_cruising
+from sim.scene import Scene, SceneObject
+from sim.simulate import Simulator
+
+
+def cars(n, rng):
+    """n cruising cars around the origin, 0-35 m/s, yaw rates up to 0.5 rad/s, some climbing."""
+    return [
+        RigidMotion(
+            tuple(rng.uniform([-80.0, -30.0, 0.0], [80.0, 30.0, 2.0])),
+            float(rng.uniform(-np.pi, np.pi)),
+            (float(rng.uniform(0.0, 35.0)), float(rng.uniform(-1.0, 1.0)), float(rng.uniform(-0.5, 0.5))),
+            float(rng.choice([0.0, rng.uniform(-0.5, 0.5)])),
+        )
+        for _ in range(n)
+    ]
+
+
+def test_swept_spheres_hold_the_sphere_at_every_time_of_the_span():
+    rng = np.random.default_rng(8)
+    motions = cars(60, rng)
+    body_centres = rng.normal(size=(60, 3)) * [1.5, 0.3, 0.5]
+    radii = rng.uniform(1.0, 6.0, 60)
+    spheres = CruisingSpheres(motions, body_centres, radii)
+    for t_lo, t_hi in [(0.0, 0.1), (7.3, 7.4), (2.0, 2.0), (40.0, 41.0)]:
+        centres, swept = spheres.swept(t_lo, t_hi)
+        times = np.linspace(t_lo, t_hi, 101)
+        for k, m in enumerate(motions):
+            at = m.to_world(np.tile(body_centres[k], (len(times), 1)), times)
+            reach = np.linalg.norm(at - centres[k], axis=1) + radii[k]
+            assert reach.max() <= swept[k] + 1e-9
+            mid = m.to_world(body_centres[k][None], np.array([0.5 * (t_lo + t_hi)]))[0]
+            np.testing.assert_allclose(centres[k], mid, rtol=0, atol=1e-9)
+        if t_hi > t_lo:  # not needlessly loose: the span's growth at most the speed and swing bound
+            assert np.all(swept - radii <= 0.5 * (t_hi - t_lo) * (35.0 * 1.01 + 0.5 * 2.0))
+
+
+def test_only_rigid_motions_without_acceleration_cruise():
+    assert is_cruising(RigidMotion((0.0, 0.0, 0.0), 0.0, (10.0, 0.0, 0.0), 0.1))
+    assert not is_cruising(RigidMotion((0.0, 0.0, 0.0), 0.0, (10.0, 0.0, 0.0), 0.0, -2.0))
+
+
+@pytest.fixture(scope="module")
+def convoy():
+    return build(load_scenario("highway_convoy"))
+
+
+def test_caster_with_the_batched_spheres_equals_the_reference_on_a_crowd(convoy):
+    """Forty cars around the TruckScenes-like rig, cruising, turning, braking to a stop within the frame
+    and accelerating (the last two take the per-motion path): identical hits, fast vs reference."""
+    rng = np.random.default_rng(12)
+    motions = cars(36, rng)
+    motions += [
+        RigidMotion((20.0, -3.5, 0.0), 0.0, (1.0, 0.0, 0.0), 0.0, -20.0),  # stops 0.05 s in
+        RigidMotion((-25.0, 3.5, 0.0), 0.0, (15.0, 0.0, 0.0), 0.0, 2.0),
+        RigidMotion((30.0, 7.0, 0.0), np.pi, (25.0, 0.0, 0.0), 0.05, -1.0),
+        RigidMotion((12.0, -7.0, 0.0), 0.2, (8.0, 0.0, 0.0), 0.0, 0.5),
+    ]
+    static = tuple(o for o in convoy.scene.objects if o.is_static)
+    objects = static + tuple(SceneObject(assets.car(), m, i + 1) for i, m in enumerate(motions))
+    scene = Scene(objects, convoy.scene.ego, convoy.scene.reflectors)
+    sim = Simulator(scene, convoy.rig, convoy.seed, convoy.config)
+    fast, reference = sim.caster, EmbreeCaster(sim.scene, mode="reference")
+    assert isinstance(fast, EmbreeCaster) and fast.mode == "fast"
+    rays = [sweep_rays(m, sim.scene.ego, 0.0, convoy.config.timing) for m in convoy.rig.lidars]
+    args = [np.concatenate([getattr(r, f) for r in rays]) for f in ("origins_m", "directions", "times_s")]
+    a, b = fast.cast(*args, 200.0), reference.cast(*args, 200.0)
+    actor_hits = np.isin(a.object_index, np.arange(len(static), len(objects)))
+    assert actor_hits.sum() > 1000
+    for field in dataclasses.fields(a):
+        np.testing.assert_array_equal(getattr(a, field.name), getattr(b, field.name))
