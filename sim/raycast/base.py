@@ -552,15 +552,13 @@ class SceneCaster:
         )
         local, flat_groups, group_offsets = distinct_groups(rows, offsets, rays.group, len(times))
         meshes = np.flatnonzero(np.diff(offsets) > 0)
-        pose_list: list[PosesAt] = []
-        for row in meshes.tolist():
-            motion = self.scene.objects[self._actors[int(reached.slots[row])]].motion
-            assert motion is not None
-            pose_list.append(
-                PosesAt.of(motion, times[flat_groups[group_offsets[row] : group_offsets[row + 1]]])
-            )
-        if not pose_list:
+        if len(meshes) == 0:
             return {}
+        cos, sin, centre = self._poses_by_mesh(reached.slots, times[flat_groups], group_offsets)
+        pose_list = [
+            PosesAt(cos[a:b], sin[a:b], centre[a:b])
+            for a, b in zip(group_offsets[meshes].tolist(), group_offsets[meshes + 1].tolist(), strict=True)
+        ]
         slot = reached.slots
         near_offsets, near, along, body_o, body_d = near_pairs(
             rays.o,
@@ -569,9 +567,9 @@ class SceneCaster:
             offsets,
             local,
             group_offsets,
-            np.concatenate([p.cos for p in pose_list]),
-            np.concatenate([p.sin for p in pose_list]),
-            np.concatenate([p.centre for p in pose_list]),
+            cos,
+            sin,
+            centre,
             self._body_centres[slot],
             self._radii[slot],
             self._boxes[slot],
@@ -599,6 +597,25 @@ class SceneCaster:
                 changed = True
             poses[index] = ActorPoses(pose, flat_groups[group_offsets[row] : group_offsets[row + 1]])
         return poses
+
+    def _poses_by_mesh(self, slots: Array, times: Array, offsets: Array) -> tuple[Array, Array, Array]:
+        """Heading cos, sin (U,) and centre (U, 3) of moving meshes slots (R,) at times (U,), mesh r's
+        at times[offsets[r]:offsets[r + 1]]: the cruising meshes' in one pass (sim.raycast.sweep, the
+        same bits as their own poses_at), the others one motion call each."""
+        cos, sin, centre = np.empty(len(times)), np.empty(len(times)), np.empty((len(times), 3))
+        cruise = self._cruise_row[slots]
+        mesh_of = np.repeat(np.arange(len(slots)), np.diff(offsets))
+        at = np.flatnonzero(cruise[mesh_of] >= 0)
+        if len(at):
+            pose = self._cruising.poses_at(cruise[mesh_of[at]], times[at])
+            cos[at], sin[at], centre[at] = pose.cos, pose.sin, pose.centre
+        for r in np.flatnonzero((cruise < 0) & (np.diff(offsets) > 0)).tolist():
+            a, b = int(offsets[r]), int(offsets[r + 1])
+            motion = self.scene.objects[self._actors[int(slots[r])]].motion
+            assert motion is not None
+            pose = PosesAt.of(motion, times[a:b])
+            cos[a:b], sin[a:b], centre[a:b] = pose.cos, pose.sin, pose.centre
+        return cos, sin, centre
 
     def _refine(
         self,

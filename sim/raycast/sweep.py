@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sim.motion import BodyMotion, RigidMotion
+from sim.motion import BodyMotion, PosesAt, RigidMotion
 
 Array = np.ndarray
 
@@ -39,6 +39,7 @@ class CruisingSpheres:
         self.yaw = np.array([m.yaw_rad for m in motions], dtype=np.float64)
         self.yaw_rate = np.array([m.yaw_rate_radps for m in motions], dtype=np.float64)
         v = np.array([m.velocity_body_mps for m in motions], dtype=np.float64).reshape(-1, 3)
+        self.v_body = v
         self.v_xy = (v[:, 0] + 1j * v[:, 1]) * np.exp(1j * self.yaw)  # world horizontal velocity at t = 0
         self.v_z = v[:, 2]
         self.body_centre = np.asarray(body_centres, dtype=np.float64).reshape(-1, 3)
@@ -65,3 +66,15 @@ class CruisingSpheres:
             ]
         )
         return centres, self.radius + self.growth * half
+
+    def poses_at(self, mesh: Array, times: Array) -> PosesAt:
+        """The poses (M,) of meshes mesh (M,) (rows of this set) at times (M,): RigidMotion.poses_at's
+        operations in its order, element by element, so the same bits as one call per mesh."""
+        yaw, rate, v = self.yaw[mesh], self.yaw_rate[mesh], self.v_body[mesh]
+        psi = yaw + rate * times
+        half = 0.5 * rate * times
+        i0 = np.where(rate == 0.0, times.astype(complex), times * np.exp(1j * half) * np.sinc(half / np.pi))
+        xy = np.exp(1j * yaw) * ((v[:, 0] + 1j * v[:, 1]) * i0)
+        p0 = self.p0[mesh]
+        centre = np.column_stack([p0[:, 0] + xy.real, p0[:, 1] + xy.imag, p0[:, 2] + v[:, 2] * times])
+        return PosesAt(np.cos(psi), np.sin(psi), centre)

@@ -84,3 +84,21 @@ def test_caster_with_the_batched_spheres_equals_the_reference_on_a_crowd(convoy)
     assert actor_hits.sum() > 1000
     for field in dataclasses.fields(a):
         np.testing.assert_array_equal(getattr(a, field.name), getattr(b, field.name))
+
+
+def test_poses_of_every_cruising_mesh_at_once_equal_each_motions_own_bit_for_bit():
+    """The caster's one-pass poses (sim.raycast.sweep) against each RigidMotion's poses_at, for 120 cars
+    (straight and turning) at 50k times, some repeated and some on round values."""
+    rng = np.random.default_rng(1)
+    motions = cars(120, rng)
+    spheres = CruisingSpheres(motions, np.zeros((120, 3)), np.ones(120))
+    mesh = np.sort(rng.integers(0, 120, 50_000))
+    times = rng.uniform(0.0, 50.0, 50_000)
+    times[::7] = np.round(times[::7], 1)
+    poses = spheres.poses_at(mesh, times)
+    assert np.any([m.yaw_rate_radps == 0.0 for m in motions]) and np.any([m.yaw_rate_radps for m in motions])
+    for k in np.unique(mesh):
+        rows = np.flatnonzero(mesh == k)
+        own = motions[k].poses_at(times[rows])
+        for field in ("cos", "sin", "centre"):
+            np.testing.assert_array_equal(getattr(poses, field)[rows], getattr(own, field), err_msg=field)
