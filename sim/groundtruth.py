@@ -34,6 +34,7 @@ from dogflow.frame import LidarTruth, ego_motion_flow, transform_points
 from sim.motion import BodyMotion, PosesAt, spin_velocity_mps, time_groups
 from sim.raycast.base import time_groups_of_runs
 from sim.raycast.kernels import distinct_groups
+from sim.raycast.sweep import CruisingMotions, is_cruising
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -77,7 +78,12 @@ def object_motion(
     distinct_times, group = time_groups_of_runs(times_s)
     local, flat, group_offsets = distinct_groups(rows, offsets, group, len(distinct_times))
     parts, planar = [], []
+    cruising = _cruising_motions(scene, by_object, distinct_times[flat], group_offsets, dt_s)
     for j, (index, object_rows) in enumerate(by_object):
+        if j in cruising:  # evaluated with every other cruising object, the same bits
+            parts.append(cruising[j])
+            planar.append(j)
+            continue
         motion = scene.objects[index].motion
         assert motion is not None
         times = distinct_times[flat[group_offsets[j] : group_offsets[j + 1]]]
@@ -123,6 +129,33 @@ def object_motion(
             displacement,
         )
     return velocity, displacement
+
+
+def _cruising_motions(
+    scene: Scene, by_object: list[tuple[int, Array]], times: Array, offsets: Array, dt_s: float
+) -> dict[int, tuple[Array, Array, Array, Array, Array]]:
+    """For the objects of by_object whose motion cruises (sim.raycast.sweep.is_cruising), by position
+    j: the poses at their distinct capture times times[offsets[j]:offsets[j + 1]] and dt later (cos,
+    sin (2n,), centre (2n, 3)), the yaw rate (n,) and origin velocity (n, 3) at those times; all in one
+    pass (CruisingMotions: RigidMotion's operations element by element, the same bits)."""
+    fast = [j for j, (index, _) in enumerate(by_object) if is_cruising(scene.objects[index].motion)]
+    if not fast:
+        return {}
+    motions = CruisingMotions([scene.objects[by_object[j][0]].motion for j in fast])  # type: ignore[misc]
+    spans = [times[offsets[j] : offsets[j + 1]] for j in fast]
+    n = np.array([len(t) for t in spans])
+    both = motions.poses_at(
+        np.repeat(np.arange(len(fast)), 2 * n), np.concatenate([np.concatenate([t, t + dt_s]) for t in spans])
+    )
+    at = np.repeat(np.arange(len(fast)), n)
+    velocity = motions.velocity_mps(at, np.concatenate(spans))
+    yaw_rate = motions.yaw_rate[at]
+    out = {}
+    start, start2 = np.concatenate([[0], np.cumsum(n)]), 2 * np.concatenate([[0], np.cumsum(n)])
+    for k, j in enumerate(fast):
+        a, b, a2, b2 = start[k], start[k + 1], start2[k], start2[k + 1]
+        out[j] = (both.cos[a2:b2], both.sin[a2:b2], both.centre[a2:b2], yaw_rate[a:b], velocity[a:b])
+    return out
 
 
 def object_motion_numpy(

@@ -46,7 +46,7 @@ from sim.raycast.kernels import (
     refine_hits,
     swept_pairs,
 )
-from sim.raycast.sweep import CruisingSpheres, is_cruising
+from sim.raycast.sweep import CruisingMotions, is_cruising
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -296,7 +296,7 @@ class SceneCaster:
         cruising = [k for k, m in enumerate(motions) if m is not None and is_cruising(m)]
         self._cruise_row = np.full(len(self._actors), -1, np.int64)
         self._cruise_row[cruising] = np.arange(len(cruising))
-        self._cruising = CruisingSpheres(
+        self._cruising = CruisingMotions(
             [motions[k] for k in cruising],  # type: ignore[misc]
             self._body_centres[cruising],
             self._radii[cruising],

@@ -30,11 +30,13 @@ def is_cruising(motion: BodyMotion) -> bool:
     return type(motion) is RigidMotion and motion.accel_mps2 == 0.0
 
 
-class CruisingSpheres:
-    """The swept bounding spheres of K cruising meshes: motions (K,) (`is_cruising`), body centres
-    (K, 3) and radii (K,) of their bounding spheres."""
+class CruisingMotions:
+    """K cruising motions (`is_cruising`) evaluated together: the swept bounding spheres (body centres
+    (K, 3) and radii (K,) of the meshes' spheres) and the poses and velocities at per-element times."""
 
-    def __init__(self, motions: Sequence[RigidMotion], body_centres: Array, radii: Array):
+    def __init__(
+        self, motions: Sequence[RigidMotion], body_centres: Array | None = None, radii: Array | None = None
+    ):
         self.p0 = np.array([m.position_m for m in motions], dtype=np.float64).reshape(-1, 3)
         self.yaw = np.array([m.yaw_rad for m in motions], dtype=np.float64)
         self.yaw_rate = np.array([m.yaw_rate_radps for m in motions], dtype=np.float64)
@@ -42,9 +44,10 @@ class CruisingSpheres:
         self.v_body = v
         self.v_xy = (v[:, 0] + 1j * v[:, 1]) * np.exp(1j * self.yaw)  # world horizontal velocity at t = 0
         self.v_z = v[:, 2]
-        self.body_centre = np.asarray(body_centres, dtype=np.float64).reshape(-1, 3)
+        k = len(motions)
+        self.body_centre = np.zeros((k, 3)) if body_centres is None else np.asarray(body_centres, np.float64)
         # radius plus the growth rate: speed (constant) plus the yaw rate's swing of the sphere's centre
-        self.radius = np.asarray(radii, dtype=np.float64)
+        self.radius = np.zeros(k) if radii is None else np.asarray(radii, dtype=np.float64)
         self.growth = np.linalg.norm(v, axis=1) + np.abs(self.yaw_rate) * np.linalg.norm(
             self.body_centre, axis=1
         )
@@ -78,3 +81,10 @@ class CruisingSpheres:
         p0 = self.p0[mesh]
         centre = np.column_stack([p0[:, 0] + xy.real, p0[:, 1] + xy.imag, p0[:, 2] + v[:, 2] * times])
         return PosesAt(np.cos(psi), np.sin(psi), centre)
+
+    def velocity_mps(self, mesh: Array, times: Array) -> Array:
+        """World velocities (M, 3) of the origins of meshes mesh (M,) at times (M,): the operations of
+        RigidMotion.velocity_mps in its order (acceleration 0), so the same bits."""
+        yaw, rate, v = self.yaw[mesh], self.yaw_rate[mesh], self.v_body[mesh]
+        w = np.exp(1j * (yaw + rate * times)) * (v[:, 0] + 0.0 * times + 1j * v[:, 1])
+        return np.column_stack([w.real, w.imag, v[:, 2]])

@@ -1,6 +1,7 @@
 """The swept bounding spheres of every cruising mesh at once (sim.raycast.sweep): they hold the sphere at
 every time of the span (checked against the motions themselves), and a caster using them casts the same
-hits as the reference caster, for a crowd of cruising, turning, braking and accelerating cars."""
+hits as the reference caster, for a crowd of cruising, turning, braking and accelerating cars; the truth
+of their points through the same one-pass motions equals the numpy reference."""
 
 import dataclasses
 
@@ -10,10 +11,11 @@ import pytest
 from scenarios.build import build
 from scenarios.spec import load_scenario
 from sim import assets
+from sim.groundtruth import object_motion, object_motion_numpy
 from sim.lidar import sweep_rays
 from sim.motion import RigidMotion
 from sim.raycast.embree import EmbreeCaster
-from sim.raycast.sweep import CruisingSpheres, is_cruising
+from sim.raycast.sweep import CruisingMotions, is_cruising
 from sim.scene import Scene, SceneObject
 from sim.simulate import Simulator
 
@@ -36,7 +38,7 @@ def test_swept_spheres_hold_the_sphere_at_every_time_of_the_span():
     motions = cars(60, rng)
     body_centres = rng.normal(size=(60, 3)) * [1.5, 0.3, 0.5]
     radii = rng.uniform(1.0, 6.0, 60)
-    spheres = CruisingSpheres(motions, body_centres, radii)
+    spheres = CruisingMotions(motions, body_centres, radii)
     for t_lo, t_hi in [(0.0, 0.1), (7.3, 7.4), (2.0, 2.0), (40.0, 41.0)]:
         centres, swept = spheres.swept(t_lo, t_hi)
         times = np.linspace(t_lo, t_hi, 101)
@@ -84,6 +86,12 @@ def test_caster_with_the_batched_spheres_equals_the_reference_on_a_crowd(convoy)
     assert actor_hits.sum() > 1000
     for field in dataclasses.fields(a):
         np.testing.assert_array_equal(getattr(a, field.name), getattr(b, field.name))
+    # the truth of the same hits: the cruising objects' motion in one pass equals object by object
+    hit = np.flatnonzero(a.hit)
+    world = args[0][hit] + a.distance_m[hit, None] * args[1][hit]
+    truth = (sim.scene, a.object_index[hit], world, args[2][hit], 0.1)
+    for fast_part, numpy_part in zip(object_motion(*truth), object_motion_numpy(*truth), strict=True):
+        assert fast_part.tobytes() == numpy_part.tobytes()
 
 
 def test_poses_of_every_cruising_mesh_at_once_equal_each_motions_own_bit_for_bit():
@@ -91,7 +99,7 @@ def test_poses_of_every_cruising_mesh_at_once_equal_each_motions_own_bit_for_bit
     (straight and turning) at 50k times, some repeated and some on round values."""
     rng = np.random.default_rng(1)
     motions = cars(120, rng)
-    spheres = CruisingSpheres(motions, np.zeros((120, 3)), np.ones(120))
+    spheres = CruisingMotions(motions, np.zeros((120, 3)), np.ones(120))
     mesh = np.sort(rng.integers(0, 120, 50_000))
     times = rng.uniform(0.0, 50.0, 50_000)
     times[::7] = np.round(times[::7], 1)
@@ -102,3 +110,5 @@ def test_poses_of_every_cruising_mesh_at_once_equal_each_motions_own_bit_for_bit
         own = motions[k].poses_at(times[rows])
         for field in ("cos", "sin", "centre"):
             np.testing.assert_array_equal(getattr(poses, field)[rows], getattr(own, field), err_msg=field)
+        velocity = spheres.velocity_mps(mesh[rows], times[rows])
+        np.testing.assert_array_equal(velocity, motions[k].velocity_mps(times[rows]))
