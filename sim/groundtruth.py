@@ -138,18 +138,19 @@ def _cruising_motions(
     j: the poses at their distinct capture times times[offsets[j]:offsets[j + 1]] and dt later (cos,
     sin (2n,), centre (2n, 3)), the yaw rate (n,) and origin velocity (n, 3) at those times; all in one
     pass (CruisingMotions: RigidMotion's operations element by element, the same bits)."""
-    fast = [j for j, (index, _) in enumerate(by_object) if is_cruising(scene.objects[index].motion)]
+    motions = [scene.objects[index].motion for index, _ in by_object]
+    fast = [j for j, m in enumerate(motions) if m is not None and is_cruising(m)]
     if not fast:
         return {}
-    motions = CruisingMotions([scene.objects[by_object[j][0]].motion for j in fast])  # type: ignore[misc]
+    cruising = CruisingMotions([motions[j] for j in fast])  # type: ignore[misc]
     spans = [times[offsets[j] : offsets[j + 1]] for j in fast]
     n = np.array([len(t) for t in spans])
-    both = motions.poses_at(
+    both = cruising.poses_at(
         np.repeat(np.arange(len(fast)), 2 * n), np.concatenate([np.concatenate([t, t + dt_s]) for t in spans])
     )
     at = np.repeat(np.arange(len(fast)), n)
-    velocity = motions.velocity_mps(at, np.concatenate(spans))
-    yaw_rate = motions.yaw_rate[at]
+    velocity = cruising.velocity_mps(at, np.concatenate(spans))
+    yaw_rate = cruising.yaw_rate[at]
     out = {}
     start, start2 = np.concatenate([[0], np.cumsum(n)]), 2 * np.concatenate([[0], np.cumsum(n)])
     for k, j in enumerate(fast):

@@ -91,18 +91,21 @@ def test_cast_with_the_rays_in_the_ego_frame_has_the_same_hits(convoy, turn):
     caster = EmbreeCaster(sim.scene)
     t = sim.frame_time_s(5)
     rays = [sweep_rays(m, sim.scene.ego, t, convoy.config.timing) for m in convoy.rig.lidars]
-    args = [np.concatenate([getattr(r, f) for r in rays]) for f in ("origins_m", "directions", "times_s")]
+    o, d, times = (
+        np.concatenate([getattr(r, f) for r in rays]) for f in ("origins_m", "directions", "times_s")
+    )
     tmax = np.concatenate(
         [np.full(len(r), m.spec.max_range_m) for r, m in zip(rays, convoy.rig.lidars, strict=True)]
     )
     in_ego = sim._rays_in_ego
     assert in_ego is not None
     # the ego-frame rays are the world rays moved by the ego pose at their times
-    times = args[2]
     pose = PosesAt.of(sim.scene.ego, times)
-    np.testing.assert_allclose(pose.to_body(args[0], np.arange(len(times))), in_ego.origins_m, atol=1e-9)
-    hinted = caster.cast(*args, tmax, in_ego)
-    plain = caster.cast(*args, tmax)
+    every = np.arange(len(times))
+    np.testing.assert_allclose(pose.to_body(o, every), in_ego.origins_m, atol=1e-9)
+    np.testing.assert_allclose(pose.rotate_to_body(d, every), in_ego.directions, atol=1e-12)
+    hinted = caster.cast(o, d, times, tmax, in_ego)
+    plain = caster.cast(o, d, times, tmax)
     for field in dataclasses.fields(plain):
         np.testing.assert_array_equal(getattr(hinted, field.name), getattr(plain, field.name))
     distinct = np.unique(times)

@@ -80,16 +80,18 @@ def test_caster_with_the_batched_spheres_equals_the_reference_on_a_crowd(convoy)
     fast, reference = sim.caster, EmbreeCaster(sim.scene, mode="reference")
     assert isinstance(fast, EmbreeCaster) and fast.mode == "fast"
     rays = [sweep_rays(m, sim.scene.ego, 0.0, convoy.config.timing) for m in convoy.rig.lidars]
-    args = [np.concatenate([getattr(r, f) for r in rays]) for f in ("origins_m", "directions", "times_s")]
-    a, b = fast.cast(*args, 200.0), reference.cast(*args, 200.0)
+    o, d, times = (
+        np.concatenate([getattr(r, f) for r in rays]) for f in ("origins_m", "directions", "times_s")
+    )
+    a, b = fast.cast(o, d, times, 200.0), reference.cast(o, d, times, 200.0)
     actor_hits = np.isin(a.object_index, np.arange(len(static), len(objects)))
     assert actor_hits.sum() > 1000
     for field in dataclasses.fields(a):
         np.testing.assert_array_equal(getattr(a, field.name), getattr(b, field.name))
     # the truth of the same hits: the cruising objects' motion in one pass equals object by object
     hit = np.flatnonzero(a.hit)
-    world = args[0][hit] + a.distance_m[hit, None] * args[1][hit]
-    truth = (sim.scene, a.object_index[hit], world, args[2][hit], 0.1)
+    world = o[hit] + a.distance_m[hit, None] * d[hit]
+    truth = (sim.scene, a.object_index[hit], world, times[hit], 0.1)
     for fast_part, numpy_part in zip(object_motion(*truth), object_motion_numpy(*truth), strict=True):
         assert fast_part.tobytes() == numpy_part.tobytes()
 
