@@ -110,7 +110,6 @@ class MeshIntersector(Protocol):
 
 MODES = ("fast", "reference")
 
-
 IntersectorFactory = Callable[[Sequence[tuple[Array, Array]]], MeshIntersector]
 """Builds an intersector from [(vertices (V, 3) float64, faces (F, 3) int32), ...]."""
 
@@ -301,7 +300,7 @@ class SceneCaster:
             self._body_centres[cruising],
             self._radii[cruising],
         )
-        self._fixed_rows: dict[tuple[int, int], tuple[EgoFrameRays, Array]] = {}  # the last rays' rows
+        self._fixed_rows: tuple[EgoFrameRays, dict[int, Array]] | None = None  # of the last rays, by slot
 
     def _own_body_part(self, slot: int) -> _OwnBodyPart | None:
         """How own-body mesh `slot` sits in the ego frame, when that is known exactly (else None)."""
@@ -325,9 +324,11 @@ class SceneCaster:
         for part in self._own_parts:
             cos, sin, centre, pad = 1.0, 0.0, np.zeros(3), OWN_BODY_PAD_M
             if part.hitch is None:
-                key = (id(in_ego), part.slot)
-                if self._fixed_rows.get(key, (None,))[0] is not in_ego:
-                    rows = rays_meeting_boxes(
+                if self._fixed_rows is None or self._fixed_rows[0] is not in_ego:
+                    self._fixed_rows = (in_ego, {})
+                known = self._fixed_rows[1]
+                if part.slot not in known:
+                    known[part.slot] = rays_meeting_boxes(
                         in_ego.origins_m,
                         in_ego.directions,
                         np.inf,
@@ -338,8 +339,7 @@ class SceneCaster:
                         part.leaves,
                         pad,
                     )
-                    self._fixed_rows[key] = (in_ego, rows)
-                out[part.slot] = self._fixed_rows[key][1]
+                out[part.slot] = known[part.slot]
                 continue
             heading = -part.hitch.articulation_rad(times)  # the trailer's heading in the ego frame
             lo, hi = float(heading.min()), float(heading.max())
