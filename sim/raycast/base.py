@@ -213,6 +213,15 @@ def time_groups_of_runs(t: Array) -> tuple[Array, Array]:
     return times, np.repeat(run_group, np.diff(np.append(starts, len(t))))
 
 
+def _scanned(start: Array, first_bin: Array, span: Array) -> int:
+    """How many rays the swept-sphere culling reads: those of each mesh's span[r] buckets from
+    first_bin[r] (wrapping), bucket b starting at start[b] (B + 1,) of the bucket order."""
+    n_bins = len(start) - 1
+    end = first_bin + np.minimum(span, n_bins)
+    wrap = np.maximum(end - n_bins, 0)  # the buckets past the last one, from bucket 0 (start[0] = 0)
+    return int(np.sum(start[np.minimum(end, n_bins)] - start[first_bin] + start[wrap]))
+
+
 def _distinct(g: Array) -> tuple[Array, Array]:
     """Distinct values (U,) of g (M,) and each sample's index into them (M,); O(M) for sorted g."""
     if len(g) > 1 and bool(np.all(g[1:] >= g[:-1])):
@@ -527,7 +536,8 @@ class SceneCaster:
             order, start = np.zeros(0, np.int64), np.zeros(AZIMUTH_BINS + 1, np.int64)
             by_bin = np.zeros((0, 6))
         else:
-            order, start, by_bin = rays.bins.order, rays.bins.start, rays.by_bin
+            order, start = rays.bins.order, rays.bins.start
+            by_bin = rays.by_bin if _scanned(start, first_bin, span) > 2 * len(rays) else np.zeros((0, 6))
         known_lo, known_hi = np.full(len(span), -1, np.int64), np.full(len(span), -1, np.int64)
         known_rows = [np.zeros(0, np.int64)]
         for row, k in enumerate(reached.slots.tolist()):

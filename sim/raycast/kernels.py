@@ -72,7 +72,8 @@ def swept_pairs(
     every ray's result is independent of the order it is cast in).
 
     o, d: (N, 3) float64 rays; order / start: their azimuth buckets (sim.raycast.culling), od_by_bin
-    (N, 6) the rays' origins and directions in bucket order (read in sequence, not gathered). Mesh r takes
+    (N, 6) the rays' origins and directions in bucket order (read in sequence, not gathered; empty:
+    gathered ray by ray, where the buckets are scanned too little to pay for the copy). Mesh r takes
     the rays of its bin_span[r] buckets from first_bin[r] (wrapping) that meet its swept bounding sphere
     (centre (R, 3), radius swept (R,), padded by SWEPT_PAD_M) before their nearest hit so far best (N,),
     each from its own origin: every ray that can meet the mesh at its own time, and few others. A mesh
@@ -80,6 +81,7 @@ def swept_pairs(
     only the rays known_rows[known_lo[r]:known_hi[r]] (ascending), not its buckets.
     """
     n, n_bins, meshes = len(o), len(start) - 1, len(first_bin)
+    sequential = len(od_by_bin) > 0
     rows = np.empty(max(n, 1024), np.int64)  # grown by doubling: memory follows the pairs found
     offsets = np.zeros(meshes + 1, np.int64)
     k = 0
@@ -98,10 +100,13 @@ def swept_pairs(
                 if every:
                     i = known_rows[j] if known else j
                     o0, o1, o2, d0, d1, d2 = o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2]
-                else:
+                elif sequential:
                     i = -1  # looked up once the ray passes the sphere test
                     o0, o1, o2 = od_by_bin[j, 0], od_by_bin[j, 1], od_by_bin[j, 2]
                     d0, d1, d2 = od_by_bin[j, 3], od_by_bin[j, 4], od_by_bin[j, 5]
+                else:
+                    i = order[j]
+                    o0, o1, o2, d0, d1, d2 = o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2]
                 w0, w1, w2 = c0 - o0, c1 - o1, c2 - o2
                 along = w0 * d0 + w1 * d1 + w2 * d2
                 if along < -rad or (w0 * w0 + w1 * w1 + w2 * w2) - along * along > rad * rad:

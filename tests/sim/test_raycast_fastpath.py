@@ -11,6 +11,7 @@ from scenarios.build import build
 from scenarios.spec import load_scenario
 from sim.lidar import sweep_rays
 from sim.motion import PosesAt, RigidMotion
+from sim.raycast.base import _scanned
 from sim.raycast.culling import DirectionBins
 from sim.raycast.embree import EmbreeCaster
 from sim.raycast.kernels import (
@@ -66,6 +67,29 @@ def test_bucketed_swept_sphere_candidates_are_every_ray_meeting_the_sphere():
         expected = np.flatnonzero(meets & (along - radii[r] <= best))
         np.testing.assert_array_equal(np.sort(rows[offsets[r] : offsets[r + 1]]), expected)
     assert 0 < len(rows) < len(centres) * n / 4
+    # gathered ray by ray instead of read in bucket order: the same rows in the same order
+    gathered = swept_pairs(
+        o,
+        d,
+        np.zeros((0, 6)),
+        bins.order,
+        bins.start,
+        first,
+        span,
+        centres,
+        radii,
+        best,
+        none,
+        none,
+        none[:0],
+    )
+    np.testing.assert_array_equal(gathered[0], offsets)
+    np.testing.assert_array_equal(gathered[1], rows)
+    counts = np.diff(bins.start)
+    read = sum(
+        int(counts[(f + np.arange(min(s, 720))) % 720].sum()) for f, s in zip(first, span, strict=True)
+    )
+    assert _scanned(bins.start, first, span) == read
     # known candidates (the own body's): only those rows are tested, in their order
     known = np.sort(rng.choice(n, n // 3, replace=False))
     lo, hi = np.full(len(centres), -1, np.int64), np.full(len(centres), -1, np.int64)
