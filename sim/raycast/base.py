@@ -15,7 +15,11 @@ A backend only supplies a `MeshIntersector`: first hits of rays against a fixed 
   then makes one backend call per actor; the reference mode does it actor by actor in numpy. Each ray's
   hit does not depend on which other rays are cast with it, so both give the same hits bit for bit;
 - the ego's own body (objects flagged `ego_body`) is cast first, like an actor; only the rays it does not
-  stop go on to the world, so the own body occludes its sensors and blocked rays cost nothing more;
+  stop go on to the world, so the own body occludes its sensors and blocked rays cost nothing more. Every
+  ray starts inside its swept sphere, so without more knowledge every ray is its candidate; given the rays
+  in the ego frame as well (`EgoFrameRays`: a lidar's beams are fixed there), the fast mode tests only
+  the rays that meet the part's padded box in the ego frame: the tractor's is fixed, a hitched trailer's
+  turns about the kingpin by the articulation, bounded over the cast's times (`SceneCaster._own_body_rows`);
 - the hit distance is refined in float64 by intersecting the ray with the hit triangle's plane, so range
   precision at 300 m is that of float64, not of the backend's float32 (compiled in the fast mode).
 """
@@ -29,16 +33,20 @@ from typing import Protocol
 import numpy as np
 
 from dogflow.errors import InputError
+from sim.articulation import ArticulatedTrailer
 from sim.motion import PosesAt
-from sim.raycast.culling import AZIMUTH_BINS, DirectionBins, cone_test
+from sim.raycast.culling import AZIMUTH_BINS, DirectionBins, cone_test, leaf_boxes
 from sim.raycast.kernels import (
     bounds3,
     distinct_groups,
+    gather_rays,
     near_in_body_numpy,
     near_pairs,
+    rays_meeting_boxes,
     refine_hits,
     swept_pairs,
 )
+from sim.raycast.sweep import CruisingMotions, is_cruising
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -63,11 +71,32 @@ class RayHits:
         return self.object_index >= 0
 
 
+OWN_BODY_PAD_M = 0.01
+"""Pad of the own body's leaf boxes in the ego-frame candidate test: far above the rounding of world rays
+moved between frames (~1e-9 m) and of the backend's float32 rays near the own body (~1e-5 m), so a ray it
+leaves out cannot hit the part; below the 5 cm gap between the front corner lidars and the cab."""
+
+
+@dataclass(frozen=True, eq=False)
+class EgoFrameRays:
+    """A cast's rays in the ego frame: origins_m (N, 3) and unit directions (N, 3); the world rays are these
+    moved by the ego's pose at each ray's time (sim.lidar.sweep_rays_in_ego)."""
+
+    origins_m: Array
+    directions: Array
+
+
 class RayCaster(Protocol):
     def cast(
-        self, origins_m: Array, directions: Array, times_s: Array | float, max_range_m: Array | float
+        self,
+        origins_m: Array,
+        directions: Array,
+        times_s: Array | float,
+        max_range_m: Array | float,
+        in_ego: EgoFrameRays | None = None,
     ) -> RayHits:
-        """Cast world-frame rays, each at its own time; see RayHits."""
+        """Cast world-frame rays, each at its own time; see RayHits. in_ego: the same rays in the ego
+        frame (optional; a caster may use it to cull the own body's candidates, never to change a hit)."""
         ...
 
 
@@ -151,6 +180,7 @@ class _Rays:
     def __init__(self, o: Array, d: Array, d32: Array, group: Array):
         self.o, self.d, self.d32, self.group = o, d, d32, group
         self._bins: DirectionBins | None = None
+        self._by_bin: Array | None = None
 
     def __len__(self) -> int:
         return len(self.o)
@@ -165,6 +195,13 @@ class _Rays:
             self._bins = DirectionBins(self.d32)
         return self._bins
 
+    @property
+    def by_bin(self) -> Array:
+        """(N, 6) origins and directions in bucket order (the culling kernel reads them in sequence)."""
+        if self._by_bin is None:
+            self._by_bin = gather_rays(self.o, self.d, self.bins.order)
+        return self._by_bin
+
 
 def time_groups_of_runs(t: Array) -> tuple[Array, Array]:
     """Distinct times (G,) ascending and each ray's group (N,), as np.unique(t, return_inverse=True);
@@ -176,6 +213,15 @@ def time_groups_of_runs(t: Array) -> tuple[Array, Array]:
     return times, np.repeat(run_group, np.diff(np.append(starts, len(t))))
 
 
+def _scanned(start: Array, first_bin: Array, span: Array) -> int:
+    """How many rays the swept-sphere culling reads: those of each mesh's span[r] buckets from
+    first_bin[r] (wrapping), bucket b starting at start[b] (B + 1,) of the bucket order."""
+    n_bins = len(start) - 1
+    end = first_bin + np.minimum(span, n_bins)
+    wrap = np.maximum(end - n_bins, 0)  # the buckets past the last one, from bucket 0 (start[0] = 0)
+    return int(np.sum(start[np.minimum(end, n_bins)] - start[first_bin] + start[wrap]))
+
+
 def _distinct(g: Array) -> tuple[Array, Array]:
     """Distinct values (U,) of g (M,) and each sample's index into them (M,); O(M) for sorted g."""
     if len(g) > 1 and bool(np.all(g[1:] >= g[:-1])):
@@ -183,6 +229,20 @@ def _distinct(g: Array) -> tuple[Array, Array]:
         return g[np.concatenate([[True], change])], np.concatenate([[0], np.cumsum(change)])
     values, inverse = np.unique(g, return_inverse=True)
     return values, inverse
+
+
+@dataclass(frozen=True, eq=False)
+class _OwnBodyPart:
+    """Where an own-body mesh (moving slot `slot`; body-frame box (2, 3) and the leaf boxes (L, 2, 3) of
+    its triangles) lies in the ego frame: fixed (hitch None: it moves with the ego), or a trailer on the
+    ego's fifth wheel turned about the kingpin by minus its articulation; reach_m: the horizontal distance
+    from the kingpin to its farthest vertex."""
+
+    slot: int
+    box: Array
+    leaves: Array
+    hitch: ArticulatedTrailer | None = None
+    reach_m: float = 0.0
 
 
 class SceneCaster:
@@ -239,16 +299,88 @@ class SceneCaster:
             for i in self._actors
         )
         self._sweeps: dict[tuple[tuple[int, ...], float, float], tuple[Array, Array]] = {}
+        self._own_parts = [p for p in map(self._own_body_part, self._ego_slots) if p is not None]
+        # the fast mode sweeps the spheres of every cruising mesh at once (sim.raycast.sweep)
+        motions = [scene.objects[i].motion for i in self._actors]
+        cruising = [k for k, m in enumerate(motions) if m is not None and is_cruising(m)]
+        self._cruise_row = np.full(len(self._actors), -1, np.int64)
+        self._cruise_row[cruising] = np.arange(len(cruising))
+        self._cruising = CruisingMotions(
+            [motions[k] for k in cruising],  # type: ignore[misc]
+            self._body_centres[cruising],
+            self._radii[cruising],
+        )
+        self._fixed_rows: tuple[EgoFrameRays, dict[int, Array]] | None = None  # of the last rays, by slot
+
+    def _own_body_part(self, slot: int) -> _OwnBodyPart | None:
+        """How own-body mesh `slot` sits in the ego frame, when that is known exactly (else None)."""
+        obj = self.scene.objects[self._actors[slot]]
+        v = obj.asset.vertices_m
+        leaves = leaf_boxes(v, obj.asset.faces)
+        if obj.motion is self.scene.ego:
+            return _OwnBodyPart(slot, self._boxes[slot], leaves)
+        trailer = obj.motion
+        if isinstance(trailer, ArticulatedTrailer) and trailer.tractor is self.scene.ego:
+            reach = float(np.hypot(v[:, 0] - trailer.centre_behind_kingpin_m, v[:, 1]).max())  # kingpin: +x
+            return _OwnBodyPart(slot, self._boxes[slot], leaves, trailer, reach)
+        return None
+
+    def _own_body_rows(self, in_ego: EgoFrameRays, times: Array) -> dict[int, Array]:
+        """Per own-body slot, the rows (ascending) of the rays that may reach it: those whose ego-frame
+        ray meets one of its leaf boxes padded by OWN_BODY_PAD_M (a trailer's: at its mid articulation
+        over the cast's distinct times, padded further by the farthest a vertex turns from there). A fixed
+        part's rows depend on the rays alone: made once per EgoFrameRays."""
+        out = {}
+        for part in self._own_parts:
+            cos, sin, centre, pad = 1.0, 0.0, np.zeros(3), OWN_BODY_PAD_M
+            if part.hitch is None:
+                if self._fixed_rows is None or self._fixed_rows[0] is not in_ego:
+                    self._fixed_rows = (in_ego, {})
+                known = self._fixed_rows[1]
+                if part.slot not in known:
+                    known[part.slot] = rays_meeting_boxes(
+                        in_ego.origins_m,
+                        in_ego.directions,
+                        np.inf,
+                        cos,
+                        sin,
+                        centre,
+                        part.box,
+                        part.leaves,
+                        pad,
+                    )
+                out[part.slot] = known[part.slot]
+                continue
+            heading = -part.hitch.articulation_rad(times)  # the trailer's heading in the ego frame
+            lo, hi = float(heading.min()), float(heading.max())
+            mid = 0.5 * (lo + hi)
+            cos, sin = float(np.cos(mid)), float(np.sin(mid))
+            back = part.hitch.centre_behind_kingpin_m
+            centre = np.array([part.hitch.hitch_x_m - back * cos, -back * sin, 0.0])
+            pad += part.reach_m * 0.5 * (hi - lo)  # a vertex turned by angle a moves <= reach * a
+            out[part.slot] = rays_meeting_boxes(
+                in_ego.origins_m, in_ego.directions, np.inf, cos, sin, centre, part.box, part.leaves, pad
+            )
+        return out
 
     def cast(
-        self, origins_m: Array, directions: Array, times_s: Array | float, max_range_m: Array | float
+        self,
+        origins_m: Array,
+        directions: Array,
+        times_s: Array | float,
+        max_range_m: Array | float,
+        in_ego: EgoFrameRays | None = None,
     ) -> RayHits:
+        """See RayCaster.cast; in_ego: the same rays in the ego frame, which lets the fast mode cull the
+        own body's candidates once per part (the hits are the same with or without it)."""
         origins_m = np.asarray(origins_m, dtype=np.float64)
         directions = np.asarray(directions, dtype=np.float64)
         n = len(origins_m)
         times = np.broadcast_to(np.asarray(times_s, dtype=np.float64), (n,))
         tmax = np.broadcast_to(np.asarray(max_range_m, dtype=np.float64), (n,))
         _check_rays(origins_m, directions, times, tmax)
+        if in_ego is not None and (in_ego.origins_m.shape != (n, 3) or in_ego.directions.shape != (n, 3)):
+            raise InputError(f"ego-frame rays must have shape ({n}, 3), as the world rays")
         best = np.array(tmax, dtype=np.float64)
         obj = np.full(n, -1, dtype=np.int32)
         tri = np.full(n, -1, dtype=np.int32)
@@ -260,7 +392,10 @@ class SceneCaster:
         rays = _Rays(origins_m, directions, np.ascontiguousarray(directions, dtype=np.float32), group)
         poses: dict[int, ActorPoses] = {}
         if self._ego_slots:
-            poses = self._cast_moving(self._ego_slots, rays, distinct_times, best, obj, tri)
+            known = {}
+            if in_ego is not None and self.mode == "fast" and not self._tilted:
+                known = self._own_body_rows(in_ego, distinct_times)
+            poses = self._cast_moving(self._ego_slots, rays, distinct_times, best, obj, tri, known)
         open_rows = np.flatnonzero(obj < 0)  # rays the own body did not stop
         if len(open_rows) == n:
             poses.update(self._cast_world(rays, distinct_times, best, obj, tri))
@@ -283,16 +418,24 @@ class SceneCaster:
         return self._cast_moving(self._actor_slots, rays, times, best, obj, tri)
 
     def _cast_moving(
-        self, slots: list[int], rays: _Rays, times: Array, best: Array, obj: Array, tri: Array
+        self,
+        slots: list[int],
+        rays: _Rays,
+        times: Array,
+        best: Array,
+        obj: Array,
+        tri: Array,
+        known: dict[int, Array] | None = None,
     ) -> dict[int, ActorPoses]:
         """Cast the rays that may reach each moving mesh `slots` (into the moving indices), in slot order
-        (a later mesh only replaces a hit it is nearer than); returns the poses used, by object index."""
+        (a later mesh only replaces a hit it is nearer than); returns the poses used, by object index.
+        known: per slot, a superset of the rows that can reach it (fast mode; `_own_body_rows`)."""
         reached = self._reachable(slots, rays, times, float(best.max()))
         if len(reached.slots) == 0:
             return {}
         if self.mode == "reference" or self._tilted:
             return self._cast_each(reached, rays, times, best, obj, tri)
-        return self._cast_batched(reached, rays, times, best, obj, tri)
+        return self._cast_batched(reached, rays, times, best, obj, tri, known or {})
 
     def _reachable(self, slots: list[int], rays: _Rays, times: Array, reach_m: float) -> _Reached:
         """The meshes whose bounding sphere, swept over the rays' time span, the rays can reach within
@@ -314,14 +457,22 @@ class SceneCaster:
 
     def _sweep(self, slots: list[int], t_lo: float, t_hi: float) -> tuple[Array, Array]:
         """Bounding spheres of the meshes `slots` swept over [t_lo, t_hi]: centres (S, 3) at mid-time,
-        radii (S,) grown by the farthest the centre can move in half the span. Kept for the last few spans
-        (read-only): the radars' fan and occlusion casts of one frame share theirs."""
+        radii (S,) grown by the farthest the centre can move in half the span (fast mode: the cruising
+        meshes' all at once, sim.raycast.sweep). Kept for the last few spans (read-only): the radars' fan
+        and occlusion casts of one frame share theirs."""
         key = (tuple(slots), t_lo, t_hi)
         if key in self._sweeps:
             return self._sweeps[key]
         t_mid, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
         centres, swept = np.empty((len(slots), 3)), np.empty(len(slots))
-        for row, k in enumerate(slots):
+        each = list(enumerate(slots))
+        if self.mode == "fast" and len(self._cruising.radius):  # every cruising mesh in array operations
+            cruise = self._cruise_row[slots]
+            rows = np.flatnonzero(cruise >= 0)
+            all_centres, all_swept = self._cruising.swept(t_lo, t_hi)
+            centres[rows], swept[rows] = all_centres[cruise[rows]], all_swept[cruise[rows]]
+            each = [(row, slots[row]) for row in np.flatnonzero(cruise < 0).tolist()]
+        for row, k in each:
             motion = self.scene.objects[self._actors[k]].motion
             assert motion is not None
             body_centre, radius = self._spheres[k]
@@ -384,29 +535,50 @@ class SceneCaster:
         best: Array,
         obj: Array,
         tri: Array,
+        known: dict[int, Array],
     ) -> dict[int, ActorPoses]:
-        """Every reached mesh at once: candidates, their time groups, sphere test and body-frame rays in
-        compiled passes; the poses evaluated once per mesh at its candidates' times; then one backend call
-        per mesh in slot order, each ray's far limit its nearest hit so far."""
+        """Every reached mesh at once: candidates (for a mesh in `known`, among its known rows), their time
+        groups, sphere test and body-frame rays in compiled passes; the poses evaluated once per mesh at
+        its candidates' times; then one backend call per mesh in slot order, each ray's far limit its
+        nearest hit so far."""
         first_bin, span = DirectionBins.azimuth_windows(reached.axes, reached.cos_half, reached.inside)
         if np.all(span >= AZIMUTH_BINS):  # the own body: every ray, no buckets needed
             order, start = np.zeros(0, np.int64), np.zeros(AZIMUTH_BINS + 1, np.int64)
+            by_bin = np.zeros((0, 6))
         else:
             order, start = rays.bins.order, rays.bins.start
+            by_bin = rays.by_bin if _scanned(start, first_bin, span) > 2 * len(rays) else np.zeros((0, 6))
+        known_lo, known_hi = np.full(len(span), -1, np.int64), np.full(len(span), -1, np.int64)
+        known_rows = [np.zeros(0, np.int64)]
+        for row, k in enumerate(reached.slots.tolist()):
+            if k in known:
+                known_lo[row] = sum(map(len, known_rows))
+                known_rows.append(known[k])
+                known_hi[row] = known_lo[row] + len(known[k])
         offsets, rows = swept_pairs(
-            rays.o, rays.d, order, start, first_bin, span, reached.centres, reached.swept, best
+            rays.o,
+            rays.d,
+            by_bin,
+            order,
+            start,
+            first_bin,
+            span,
+            reached.centres,
+            reached.swept,
+            best,
+            known_lo,
+            known_hi,
+            np.concatenate(known_rows),
         )
         local, flat_groups, group_offsets = distinct_groups(rows, offsets, rays.group, len(times))
         meshes = np.flatnonzero(np.diff(offsets) > 0)
-        pose_list: list[PosesAt] = []
-        for row in meshes.tolist():
-            motion = self.scene.objects[self._actors[int(reached.slots[row])]].motion
-            assert motion is not None
-            pose_list.append(
-                PosesAt.of(motion, times[flat_groups[group_offsets[row] : group_offsets[row + 1]]])
-            )
-        if not pose_list:
+        if len(meshes) == 0:
             return {}
+        cos, sin, centre = self._poses_by_mesh(reached.slots, times[flat_groups], group_offsets)
+        pose_list = [
+            PosesAt(cos[a:b], sin[a:b], centre[a:b])
+            for a, b in zip(group_offsets[meshes].tolist(), group_offsets[meshes + 1].tolist(), strict=True)
+        ]
         slot = reached.slots
         near_offsets, near, along, body_o, body_d = near_pairs(
             rays.o,
@@ -415,9 +587,9 @@ class SceneCaster:
             offsets,
             local,
             group_offsets,
-            np.concatenate([p.cos for p in pose_list]),
-            np.concatenate([p.sin for p in pose_list]),
-            np.concatenate([p.centre for p in pose_list]),
+            cos,
+            sin,
+            centre,
             self._body_centres[slot],
             self._radii[slot],
             self._boxes[slot],
@@ -445,6 +617,25 @@ class SceneCaster:
                 changed = True
             poses[index] = ActorPoses(pose, flat_groups[group_offsets[row] : group_offsets[row + 1]])
         return poses
+
+    def _poses_by_mesh(self, slots: Array, times: Array, offsets: Array) -> tuple[Array, Array, Array]:
+        """Heading cos, sin (U,) and centre (U, 3) of moving meshes slots (R,) at times (U,), mesh r's
+        at times[offsets[r]:offsets[r + 1]]: the cruising meshes' in one pass (sim.raycast.sweep, the
+        same bits as their own poses_at), the others one motion call each."""
+        cos, sin, centre = np.empty(len(times)), np.empty(len(times)), np.empty((len(times), 3))
+        cruise = self._cruise_row[slots]
+        mesh_of = np.repeat(np.arange(len(slots)), np.diff(offsets))
+        at = np.flatnonzero(cruise[mesh_of] >= 0)
+        if len(at):
+            pose = self._cruising.poses_at(cruise[mesh_of[at]], times[at])
+            cos[at], sin[at], centre[at] = pose.cos, pose.sin, pose.centre
+        for r in np.flatnonzero((cruise < 0) & (np.diff(offsets) > 0)).tolist():
+            a, b = int(offsets[r]), int(offsets[r + 1])
+            motion = self.scene.objects[self._actors[int(slots[r])]].motion
+            assert motion is not None
+            pose = PosesAt.of(motion, times[a:b])
+            cos[a:b], sin[a:b], centre[a:b] = pose.cos, pose.sin, pose.centre
+        return cos, sin, centre
 
     def _refine(
         self,
