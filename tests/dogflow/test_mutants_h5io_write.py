@@ -274,19 +274,31 @@ def small_scene(path: Path) -> Path:
     return write_scene(path, [make_frame(0, n=4, m=2), make_frame(1, n=4, m=2)], attrs={"scenario": "s"})
 
 
-def test_a_copy_with_datasets_gets_the_usual_file_mode_and_keeps_the_source(tmp_path):
+def test_a_copy_with_datasets_gets_the_usual_file_mode_and_keeps_the_source(tmp_path, monkeypatch):
     src = small_scene(tmp_path / "s.h5")
     before = src.read_bytes()
     name = f"{100_000:016d}"
-    old = os.umask(0o027)
+    temporaries = []
+    copy = h5io._copy_adding
+
+    def copy_and_record(source, tmp, arrays):
+        temporaries.append(tmp)
+        copy(source, tmp, arrays)
+
+    monkeypatch.setattr(h5io, "_copy_adding", copy_and_record)
+    old = os.umask(0o022)
     try:
-        assert h5io._umask() == 0o027 and os.umask(0o027) == 0o027  # read without changing it
+        assert h5io._umask() == 0o022 and os.umask(0o022) == 0o022  # read without changing it
         out = copy_with_datasets(
             src, tmp_path / "out.h5", {name: {"dogflow": np.full((4, 3), 0.5, np.float32)}}
         )
     finally:
         os.umask(old)
-    assert out == tmp_path / "out.h5" and out.stat().st_mode & 0o777 == 0o640
+    (tmp,) = temporaries  # beside the output, named so that a later run recognises a killed one's
+    assert (
+        tmp.parent == tmp_path and tmp.name.startswith(f".out.h5.{os.getpid()}.") and tmp.suffix == ".adding"
+    )
+    assert out == tmp_path / "out.h5" and out.stat().st_mode & 0o777 == 0o644
     assert src.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.h5", "s.h5"]
     with h5py.File(out) as f, h5py.File(src) as g:
