@@ -252,3 +252,10 @@ def test_iter_frames_reads_in_time_order_and_checks_the_times_first(tmp_path):
     bad = scene_file(tmp_path / "b.h5", frames | {"meta": {"lidar": lidar(4), "pose": POSE}})
     with pytest.raises(InputError, match="'meta' is not a frame"):
         next(iter_frames(bad))
+
+
+def test_the_statement_refuses_a_group_that_is_not_a_frame_naming_the_file(tmp_path):
+    path = scene_file(tmp_path / "s.h5", {"0": {"lidar": lidar(4), "pose": POSE}, "notes": {}})
+    assert error(scene_contents, path) == (
+        f"{path}: group 'notes' is not a frame; frame groups are named by µs timestamps"
+    )
