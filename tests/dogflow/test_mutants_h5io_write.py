@@ -332,3 +332,41 @@ def test_a_copy_that_cannot_be_written_is_one_error(tmp_path):
     message = error(copy_with_datasets, src, tmp_path / "out.h5", bad)
     assert message.startswith(f"{src}: cannot be copied with the estimates, the file is damaged (")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "s.h5"]
+
+
+def test_asking_whether_a_writer_lives_sends_it_no_signal(tmp_path, monkeypatch):
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        assert h5io._pid_alive(child.pid)
+        with pytest.raises(subprocess.TimeoutExpired):
+            child.wait(timeout=0.5)  # still running: signal 0 only probes
+    finally:
+        child.kill()
+        child.wait()
+
+    class OtherUsersOs:
+        """os, but every pid belongs to another user (kill refused)."""
+
+        def __getattr__(self, name):
+            return getattr(os, name)
+
+        def kill(self, pid, sig):
+            raise PermissionError(pid)
+
+    monkeypatch.setattr(h5io, "os", OtherUsersOs())
+    assert h5io._pid_alive(12345)  # a process we may not signal exists
+
+
+def test_the_write_check_is_made_inside_the_folder(tmp_path, monkeypatch):
+    made = []
+    mkstemp = h5io.tempfile.mkstemp
+
+    def recording_mkstemp(**kwargs):
+        fd, name = mkstemp(**kwargs)
+        made.append(Path(name))
+        return fd, name
+
+    monkeypatch.setattr(h5io.tempfile, "mkstemp", recording_mkstemp)
+    check_writable(tmp_path / "out")
+    (name,) = made
+    assert name.parent == tmp_path / "out" and not name.exists()
