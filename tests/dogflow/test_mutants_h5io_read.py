@@ -338,3 +338,10 @@ def test_a_contract_error_gets_the_label_once(tmp_path):
     with pytest.raises(InputError) as info:
         read_scene(scene(tmp_path, base(ego_motion=ego)))
     assert str(info.value).startswith(f"{tmp_path / 'hand.h5'}:{NAME}: frame 100000 ego_motion: not a rigid")
+
+
+def test_a_group_read_without_a_file_name_is_labelled_by_its_name_alone(tmp_path):
+    path = scene(tmp_path, {"lidar": LIDAR4})
+    with h5py.File(path) as f, pytest.raises(InputError) as info:
+        frame_from_group(NAME, f[NAME])
+    assert str(info.value) == f":{NAME}: missing `pose`; every frame group needs `lidar` and `pose`"
