@@ -370,3 +370,16 @@ def test_the_write_check_is_made_inside_the_folder(tmp_path, monkeypatch):
     check_writable(tmp_path / "out")
     (name,) = made
     assert name.parent == tmp_path / "out" and not name.exists()
+
+
+def test_a_temporary_removed_meanwhile_by_another_run_is_no_error(tmp_path, monkeypatch):
+    dst = tmp_path / "s_dogflow.h5"
+    stale = tmp_path / ".s_dogflow.h5.4242.abc.adding"
+    stale.write_bytes(b"")
+
+    def gone_and_removed_by_another_run(pid):
+        stale.unlink()  # the other run cleans it between our glob and our unlink
+        return False
+
+    monkeypatch.setattr(h5io, "_pid_alive", gone_and_removed_by_another_run)
+    assert remove_stale_temporaries(dst) == [stale]
