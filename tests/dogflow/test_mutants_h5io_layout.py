@@ -207,3 +207,15 @@ def test_a_single_point_frame_keeps_its_documented_shapes():
     assert out["lidar"].shape == (1, 4) and out["flow"].shape == (1, 3) and out["flow_is_valid"].shape == (1,)
     assert out["radar"].shape == (0, 7) and out["radar_flow_raw"].shape == (0, 3)
     assert out["radar_to_refego_tf"].shape == (1, 4, 4) and out["pose"].shape == (4, 4)
+
+
+def test_an_instance_id_beyond_int16_is_refused_naming_its_key():
+    frame = hand_frame()
+    ids = frame.truth.instance_id.copy()
+    ids[2] = 32768
+    wide = dataclasses.replace(frame, truth=dataclasses.replace(frame.truth, instance_id=ids))
+    with pytest.raises(InputError) as info:
+        frame_arrays(wide)
+    assert (
+        str(info.value) == "flow_instance_id: 32768; allowed: -32768..32767 (int16, the OpenSceneFlow layout)"
+    )
