@@ -250,8 +250,9 @@ def test_iter_frames_reads_in_time_order_and_checks_the_times_first(tmp_path):
     path = scene_file(tmp_path / "s.h5", frames)
     assert [f.timestamp_us for f in iter_frames(path)] == [100, 200, 300]
     bad = scene_file(tmp_path / "b.h5", frames | {"meta": {"lidar": lidar(4), "pose": POSE}})
-    with pytest.raises(InputError, match="'meta' is not a frame"):
+    with pytest.raises(InputError) as info:
         next(iter_frames(bad))
+    assert str(info.value) == f"{bad}: group 'meta' is not a frame; frame groups are named by µs timestamps"
 
 
 def test_the_statement_refuses_a_group_that_is_not_a_frame_naming_the_file(tmp_path):
