@@ -141,6 +141,7 @@ def test_radar_columns_and_defaults(tmp_path):
         scene(tmp_path, base(radar=RADAR, radar_dt=dt, radar_to_refego_tf=np.zeros((0, 4, 4))))
     )
     np.testing.assert_array_equal(frame.radar.time_offset_s, dt)
+    assert frame.radar.time_offset_s.dtype == np.float32
     np.testing.assert_array_equal(frame.radar.ego_T_radar, np.eye(4)[None])
     assert frame.radar.ego_T_radar.dtype == np.float64
 
@@ -154,6 +155,7 @@ def test_radar_ids_are_bounded_by_the_stored_transforms(tmp_path):
     tfs = np.stack([np.eye(4)] * 3).astype(np.float32)
     frame = only_frame(scene(tmp_path, base(radar=RADAR, radar_to_refego_tf=tfs, radar_id=np.int32([2, 0]))))
     np.testing.assert_array_equal(frame.radar.radar_id, [2, 0])
+    assert frame.radar.radar_id.dtype == np.uint8
     assert frame.radar.ego_T_radar.dtype == np.float64 and frame.radar.ego_T_radar.shape == (3, 4, 4)
     path = scene(tmp_path, base(radar=RADAR, radar_to_refego_tf=tfs, radar_id=np.int32([3, 0])))
     refused(path, "`radar_id` holds 3; allowed: 0..2")
@@ -224,6 +226,7 @@ def truth_group(**keys):
 def test_integer_values_exactly_at_their_limits_pass_and_one_past_is_refused(tmp_path):
     frame = only_frame(scene(tmp_path, truth_group(flow_category_indices=np.int64([0, 30, 7]))))
     np.testing.assert_array_equal(frame.truth.category, [0, 30, 7])
+    assert frame.truth.category.dtype == np.uint8
     message = "`flow_category_indices` holds {}; allowed: 0..30"
     refused(scene(tmp_path, truth_group(flow_category_indices=np.int64([0, 31, 7]))), message.format(31))
     refused(scene(tmp_path, truth_group(flow_category_indices=np.int64([-1, 30, 7]))), message.format(-1))
