@@ -200,3 +200,28 @@ def test_no_patch_gives_no_scatterer_and_parts_concatenate_in_order():
     np.testing.assert_array_equal(both.parent, np.r_[one.parent, one.parent[[3, 1]]])
     np.testing.assert_array_equal(both.position_m, np.r_[one.position_m, one.position_m[[3, 1]]])
     assert Scatterers.concat([one]) is one
+
+
+def test_only_as_many_pieces_as_keep_each_above_the_prune_level():
+    # all three patches span 4.2 cells; SNR just above 3 and just below 3 prune levels, and below one
+    patches = [(40, 18.0, math.atan(1.9), math.radians(100.0), 1, s * PRUNE) for s in (3.01, 2.99, 0.9)]
+    got = direct_scatterers(CFG, fan_of(CFG), _state(), _returns(patches), KIN)
+    assert [_pieces(CFG, patch)[2] for patch in patches] == [3, 2, 1]
+    np.testing.assert_array_equal(got.parent, [2, 0, 0, 0, 1, 1])
+    np.testing.assert_allclose(
+        got.snr, [0.9 * PRUNE, *[3.01 / 3 * PRUNE] * 3, *[2.99 / 2 * PRUNE] * 2], rtol=1e-15
+    )
+    expect = np.concatenate([_pieces(CFG, patch)[0] for patch in patches[:2]])
+    np.testing.assert_allclose(got.position_m[1:], expect, rtol=0, atol=1e-12)
+    assert got.origin.dtype == np.uint8 and got.parent.dtype == np.int64
+    np.testing.assert_array_equal(got.origin, [RadarOrigin.DIRECT] * 6)
+
+
+def test_a_patch_shorter_than_a_metre_still_spreads_over_the_limit_only():
+    cfg = replace(CFG, range_spread_max_m=0.3)
+    patch = PATCHES[1]  # 0.55 m of range
+    q, v_r, k, span = _pieces(cfg, patch)
+    assert k == 2 and math.isclose(span, 0.3)
+    got = direct_scatterers(cfg, fan_of(cfg), _state(), _returns([patch]), KIN)
+    np.testing.assert_allclose(got.position_m, q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.radial_velocity_mps, v_r, rtol=0, atol=1e-12)
