@@ -95,7 +95,8 @@ def _hits(table=HITS, n=15) -> RayHits:
 def _expected_snr(cfg: RadarConfig, rcs, r, az, el, rain_mmph):
     loss_db = cfg.azimuth_loss_at_edge_db * (az / math.radians(cfg.azimuth_fov_deg)) ** 2
     loss_db = loss_db + cfg.elevation_loss_at_edge_db * (el / math.radians(cfg.elevation_fov_deg)) ** 2
-    x4 = (r / cfg.if_highpass_corner_m) ** 4  # second-order high-pass, |H|^2 = x^4 / (1 + x^4)
+    assert cfg.if_highpass_order == 2  # second-order high-pass: |H|^2 = x^4 / (1 + x^4)
+    x4 = (r / cfg.if_highpass_corner_m) ** 4
     rain_db = radar_specific_attenuation_db_per_km(rain_mmph) * 2.0 * r / 1000.0
     return cfg.snr_per_m2_at_1m * rcs * 10 ** (-loss_db / 10) * x4 / (1 + x4) / r**4 * 10 ** (-rain_db / 10)
 
