@@ -85,7 +85,10 @@ class Simulator:
         self._rays_in_ego: EgoFrameRays | None = None  # every lidar's rays in the ego frame, made once
         if rig.lidars and not self.footprint:
             origins, directions = zip(*map(sweep_rays_in_ego, rig.lidars), strict=True)
-            self._rays_in_ego = EgoFrameRays(np.concatenate(origins), np.concatenate(directions))
+            ego_origins, ego_directions = np.concatenate(origins), np.concatenate(directions)
+            ego_origins.setflags(write=False)  # the caster keys its own-body rows on these rays
+            ego_directions.setflags(write=False)
+            self._rays_in_ego = EgoFrameRays(ego_origins, ego_directions)
 
     @property
     def dt_s(self) -> float:

@@ -120,7 +120,9 @@ def _hdbscan_fit(features: Array, config: LidarClusteringConfig, anchor: bool) -
         blob = np.full((4 * size, features.shape[1]), far)
         blob[:, 0] += 0.1 * np.arange(4 * size)
         x = np.vstack([features, blob])
-    compiled = config.extraction == "compiled"
+    # the package drops non-finite rows and uses Prim's tree above 60 dimensions: only finite, low-dimensional
+    # input takes its Boruvka routine, which the compiled extraction reads
+    compiled = config.extraction == "compiled" and x.shape[1] <= 60 and bool(np.isfinite(x).all())
     linkage = single_linkage(x, config.min_samples or config.min_cluster_size) if compiled else None
     if linkage is not None:
         labels = labels_from_linkage(linkage, config.min_cluster_size, config.cluster_selection_epsilon_m)

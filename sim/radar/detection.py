@@ -220,6 +220,8 @@ class RainCells:
     range_m (R,), azimuth_rad (A,), elevation_rad (E,): cell centres. cnr (R, A, E): clutter-to-noise ratio.
     reference_cnr (R, A, E): mean c of each cell's CA-CFAR reference window. live (M,): flat indices of the
     cells with c > 1e-3 (grid order), live_cnr and live_reference (M,) their c and window mean.
+    window_ratio_min: min over the live cells of (1 + c_ref) / (1 + c), the brightest cell against its CFAR
+    window (inf without live cells; the bound of `rain_alarm_cells`).
     """
 
     range_m: Array
@@ -230,6 +232,7 @@ class RainCells:
     live: Array
     live_cnr: Array
     live_reference: Array
+    window_ratio_min: float
 
 
 def rain_cells(config: RadarConfig, rain_rate_mmph: float) -> RainCells:
@@ -264,7 +267,9 @@ def rain_cells(config: RadarConfig, rain_rate_mmph: float) -> RainCells:
     count = (hi - lo - 1).astype(float)[:, None, None]
     reference = total / np.maximum(count, 1.0)
     live = np.flatnonzero(cnr.ravel() > 1e-3)
-    return RainCells(r, az, el, cnr, reference, live, cnr.ravel()[live], reference.ravel()[live])
+    live_cnr, live_reference = cnr.ravel()[live], reference.ravel()[live]
+    ratio_min = float(np.min((1.0 + live_reference) / (1.0 + live_cnr), initial=np.inf))
+    return RainCells(r, az, el, cnr, reference, live, live_cnr, live_reference, ratio_min)
 
 
 @lru_cache(maxsize=16)
@@ -273,7 +278,9 @@ def rain_cells_cached(config: RadarConfig, rain_rate_mmph: float) -> RainCells:
     shares the grid, only the texture and the draws are new."""
     cells = rain_cells(config, rain_rate_mmph)
     for name in RainCells.__dataclass_fields__:
-        getattr(cells, name).setflags(write=False)
+        value = getattr(cells, name)
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
     return cells
 
 
@@ -323,12 +330,6 @@ RAIN_BOUND_MARGIN = 1e-9
 than the rounding of the few operations it bounds (a few ulp each)."""
 
 
-@lru_cache(maxsize=16)
-def _window_ratio_min(grid: RainCells) -> float:
-    """min over the live cells of (1 + c_ref) / (1 + c): the brightest cell against its CFAR window."""
-    return float(np.min((1.0 + grid.live_reference) / (1.0 + grid.live_cnr), initial=np.inf))
-
-
 def rain_alarm_cells(
     config: RadarConfig, grid: RainCells, texture: Array | float, uniform: Array
 ) -> tuple[Array, Array]:
@@ -342,7 +343,7 @@ def rain_alarm_cells(
     (tests/sim/radar/test_radar_fast_paths.py)."""
     t, n, p_fa = config.cfar_threshold_factor, config.cfar_reference_cells, config.false_alarm_probability
     x_max = float(np.max(texture, initial=1.0))
-    base_lo = 1.0 + t * _window_ratio_min(grid) * (1.0 - RAIN_BOUND_MARGIN) / x_max
+    base_lo = 1.0 + t * grid.window_ratio_min * (1.0 - RAIN_BOUND_MARGIN) / x_max
     rows = np.flatnonzero(uniform < base_lo ** (-n) * (1.0 + RAIN_BOUND_MARGIN))
     c = grid.live_cnr[rows] * (texture[rows] if isinstance(texture, np.ndarray) else texture)
     alarm = uniform[rows] < rain_false_alarm_probability(config, c, grid.live_reference[rows]) - p_fa

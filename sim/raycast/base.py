@@ -96,7 +96,8 @@ class RayCaster(Protocol):
         in_ego: EgoFrameRays | None = None,
     ) -> RayHits:
         """Cast world-frame rays, each at its own time; see RayHits. in_ego: the same rays in the ego
-        frame (optional; a caster may use it to cull the own body's candidates, never to change a hit)."""
+        frame, row for row (optional; a caster may use it to cull the own body's candidates, never to
+        change a hit; rays in another order would lose own-body hits, so only the simulator passes it)."""
         ...
 
 

@@ -60,6 +60,8 @@ def leaf_boxes(vertices: Array, faces: Array, leaf_triangles: int = 8) -> Array:
     """Boxes (L, 2, 3) (min, max corners) that together hold every triangle of a mesh (vertices (V, 3),
     faces (F, 3)): the triangles split at the median centroid along the longest axis until at most
     leaf_triangles remain, each leaf boxed. A ray that meets no box cannot meet the mesh."""
+    if len(faces) == 0:
+        return np.empty((0, 2, 3))
     tri = vertices[faces]
     lo, hi, centroid = tri.min(1), tri.max(1), tri.mean(1)
     boxes = []

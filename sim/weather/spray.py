@@ -30,7 +30,7 @@ point between frames.
 Two bounded cuts, each below the truncation of the tracks' 5 sigma band (< e^-12 of the mass): a cell
 entirely beyond TRACK_TAIL_SIGMAS of a track gets none of its depth, and an echo cell is not drawn where
 the Chernoff bound of its count reaching the floor is below ECHO_SKIP_PROBABILITY (1e-9 per cell; its
-expected depth still dims the hard target).
+depth still dims the hard target: it joins the beam's moment-matched Poisson draw of the other droplets).
 
 The per-beam geometry (crossings, cells, depths) runs in the numba kernel spray_kernel.plume_crossings,
 which repeats `_crossings_numpy`'s float operations in the same order (bit-identical); the numpy
@@ -306,7 +306,8 @@ def _echo_cap(plume: list[TrackPlume]) -> float:
     """The factor of an upper bound of an echo cell's depth (`_segment_depth`): kappa <= sqrt 2 (sigma_m^2
     is the mean of the ends' sigma^2), and per track the integral of phi over the cell is at most
     ECHO_DENSITY_CAP dt / sigma_0 (phi <= phi(0) / sigma_y) and at most 1 / |d_y| (all of the track's
-    lateral mass): cap = scale sqrt(2) Q min(ECHO_DENSITY_CAP dt / sigma_0, 1 / |d_y|)."""
+    lateral mass). Returns scale sqrt(2) x (the number of tracks); the caller multiplies it by
+    min(ECHO_DENSITY_CAP dt / sigma_0, 1 / |d_y|)."""
     return _depth_scale(plume[0]) * math.sqrt(2.0) * len(plume)
 
 

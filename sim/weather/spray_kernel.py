@@ -26,6 +26,8 @@ _GRID = np.arange(round(TAIL_END / TAIL_STEP) + 1) * TAIL_STEP
 TAIL = np.array([0.5 * math.erfc(g / math.sqrt(2.0)) for g in _GRID])  # Q(x) = 1 - Phi(x)
 TAIL_SLOPE = -TAIL_STEP * np.exp(-0.5 * _GRID**2) / math.sqrt(2.0 * math.pi)  # h Q'(x) = -h phi(x)
 LAST = len(_GRID) - 1
+TAIL.setflags(write=False)  # numba compiles both tables in as constants: they must not change
+TAIL_SLOPE.setflags(write=False)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")

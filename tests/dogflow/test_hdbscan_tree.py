@@ -124,3 +124,19 @@ def test_single_linkage_is_none_without_the_routine(monkeypatch):
 
     monkeypatch.delattr(private, "_hdbscan_boruvka_kdtree")
     assert tree.single_linkage(np.zeros((10, 3)), 5) is None
+
+
+def test_non_finite_features_take_the_package_fit(monkeypatch):
+    """The package labels non-finite rows noise and clusters the rest; the stage then runs the package
+    (its Boruvka routine, which the compiled extraction reads, must never see a NaN)."""
+    monkeypatch.setattr(lc, "_MEMO", type(lc._MEMO)())
+    called = []
+    monkeypatch.setattr(lc, "single_linkage", lambda *a: called.append(1))
+    rng = np.random.default_rng(4)
+    x = _blobs(rng, 300, 3)
+    x[7, 1] = np.nan
+    labels = lc._hdbscan_fit(x, LidarClusteringConfig(), anchor=False)
+    np.testing.assert_array_equal(
+        labels, _package(x, 5, None, LidarClusteringConfig().cluster_selection_epsilon_m)
+    )
+    assert labels[7] == -1 and not called

@@ -130,3 +130,8 @@ def test_ego_frame_rays_of_another_shape_are_refused(convoy):
     d = np.tile([1.0, 0.0, 0.0], (3, 1))
     with pytest.raises(Exception, match="ego-frame rays must have shape"):
         sim.caster.cast(o, d, 0.0, 10.0, EgoFrameRays(np.zeros((2, 3)), np.zeros((2, 3))))
+
+
+def test_a_mesh_without_faces_has_no_leaf_boxes():
+    boxes = leaf_boxes(np.zeros((3, 3)), np.zeros((0, 3), np.int64))
+    assert boxes.shape == (0, 2, 3)

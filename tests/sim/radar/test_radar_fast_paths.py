@@ -42,7 +42,11 @@ def test_the_cached_rain_grid_equals_a_fresh_one_and_is_read_only():
     cached = rain_cells_cached(RAIN_CONFIG, 25.0)
     for name in detection.RainCells.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(cached, name), getattr(fresh, name), err_msg=name)
-        assert not getattr(cached, name).flags.writeable
+        if name != "window_ratio_min":
+            assert not getattr(cached, name).flags.writeable
+    flat_cnr, flat_ref = fresh.cnr.ravel(), fresh.reference_cnr.ravel()
+    live = flat_cnr > 1e-3
+    assert fresh.window_ratio_min == np.min((1.0 + flat_ref[live]) / (1.0 + flat_cnr[live]))
     # a rain rate has its own grid: the clutter power grows with the rain (the cache is keyed on the rate)
     assert rain_cells_cached(RAIN_CONFIG, 50.0).cnr.max() > cached.cnr.max()
     np.testing.assert_array_equal(cached.live, np.flatnonzero(fresh.cnr.ravel() > 1e-3))
