@@ -75,3 +75,24 @@ def test_a_lock_on_descriptor_zero_is_released(tmp_path):
         os.dup2(saved, 0)
         os.close(saved)
     WriterLock(target).release()  # and the output is free for the next writer
+
+
+def test_a_second_release_closes_no_other_descriptor(tmp_path):
+    """After release the lock's descriptor number is free for reuse; a second release must leave alone both
+    the file that reuses it and every standard descriptor (here stdout, pointed at a file of ours)."""
+    saved = os.dup(1)
+    with open(tmp_path / "stdout", "w") as stdout:
+        os.dup2(stdout.fileno(), 1)
+    try:
+        lock = WriterLock(tmp_path / "s.h5")
+        lock.release()
+        reuser = os.open(tmp_path / "other", os.O_RDWR | os.O_CREAT)
+        try:
+            lock.release()
+            os.fstat(reuser)  # still open
+            os.fstat(1)
+        finally:
+            os.close(reuser)
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
