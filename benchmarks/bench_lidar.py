@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import itertools
 import math
 import statistics
 import time
@@ -36,8 +35,7 @@ from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
-from embreex.mesh_construction import TriangleMesh
-from embreex.rtcore_scene import EmbreeScene
+from raw_reference import raw_cast, raw_scene
 
 import sim.groundtruth as groundtruth
 import sim.simulate as simulate
@@ -46,7 +44,7 @@ from scenarios.spec import load_scenario
 from sim import assets
 from sim.motion import RigidMotion
 from sim.raycast import base
-from sim.raycast.embree import MIN_RAYS_PER_THREAD, THREADS, EmbreeIntersector
+from sim.raycast.embree import THREADS, EmbreeIntersector
 from sim.rig import Rig
 from sim.scene import Scene, SceneObject
 
@@ -96,30 +94,6 @@ def instrumented(sim: simulate.Simulator) -> Iterator[PartTimer]:
                 delattr(owner, name)
             else:
                 setattr(owner, name, old)
-
-
-def raw_scene(scene: Scene, t: float) -> EmbreeScene:
-    """Every object of `scene` placed at time t, in one Embree scene (float32, as the simulator uses)."""
-    out = EmbreeScene()
-    for obj in scene.objects:
-        v = obj.asset.vertices_m
-        if obj.motion is not None:
-            v = obj.motion.to_world(v, np.full(len(v), t))
-        TriangleMesh(out, v.astype(np.float32), obj.asset.faces.astype(np.int32))
-    return out
-
-
-def raw_cast(
-    scene: EmbreeScene, o: np.ndarray, d: np.ndarray, far: np.ndarray, pool: ThreadPoolExecutor
-) -> None:
-    """Geometry-id cast on the simulator's thread count (EmbreeIntersector's rule)."""
-    threads = THREADS if len(o) >= 2 * MIN_RAYS_PER_THREAD else 1
-    cuts = np.linspace(0, len(o), threads + 1).astype(int)
-    futures = [
-        pool.submit(scene.run, o[a:b], d[a:b], far[a:b], "INTERSECT", 1) for a, b in itertools.pairwise(cuts)
-    ]
-    for f in futures:
-        f.result()
 
 
 def with_cars(scene: Scene, n: int) -> Scene:

@@ -29,7 +29,6 @@ import contextlib
 import copy
 import dataclasses
 import functools
-import itertools
 import statistics
 import time
 from collections.abc import Callable, Iterator
@@ -37,8 +36,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
-from embreex.mesh_construction import TriangleMesh
-from embreex.rtcore_scene import EmbreeScene
+from raw_reference import raw_cast, raw_scene
 
 import sim.radar.simulate as radar_sim
 from scenarios.build import build
@@ -46,7 +44,7 @@ from scenarios.spec import parse_scenario, read_toml_document, resolve_scenario_
 from sim.radar import RadarConfig, simulate_radars
 from sim.radar.simulate import rig_rays
 from sim.raycast import make_caster
-from sim.raycast.embree import MIN_RAYS_PER_THREAD, THREADS
+from sim.raycast.embree import THREADS
 from sim.rig import Rig, truckscenes_rig
 from sim.scene import Scene
 
@@ -71,28 +69,6 @@ PARTS: dict[str, tuple[str, ...]] = {
 }
 STREAMS = "random streams"  # seeding the generators of every radar and model (rng_for), outside the parts
 _POOL = ThreadPoolExecutor(THREADS)
-
-
-def raw_scene(scene: Scene, t: float) -> EmbreeScene:
-    """Every object of the scene placed at time t, in one Embree scene (built here, once)."""
-    out = EmbreeScene()
-    for obj in scene.objects:
-        v = obj.asset.vertices_m
-        if obj.motion is not None:
-            v = obj.motion.to_world(v, np.full(len(v), t))
-        TriangleMesh(out, v.astype(np.float32), obj.asset.faces.astype(np.int32))
-    return out
-
-
-def raw_cast(scene: EmbreeScene, o: np.ndarray, d: np.ndarray, far: np.ndarray) -> None:
-    """The bare Embree cast, split over threads exactly as sim.raycast.embree splits it."""
-    threads = 1 if len(o) < 2 * MIN_RAYS_PER_THREAD else THREADS
-    cuts = np.linspace(0, len(o), threads + 1).astype(int)
-    futures = [
-        _POOL.submit(scene.run, o[a:b], d[a:b], far[a:b], "INTERSECT", 1) for a, b in itertools.pairwise(cuts)
-    ]
-    for f in futures:
-        f.result()
 
 
 class PartTimer:
@@ -169,7 +145,7 @@ def run_frames(
         d = np.ascontiguousarray(rays.directions, dtype=np.float32)
         far = np.ascontiguousarray(rays.max_range_m, dtype=np.float32)
         ref = raw_scene(scene, t)
-        raw_cast(ref, o, d, far)  # warm: Embree builds its BVH on the first cast
+        raw_cast(ref, o, d, far, _POOL)  # warm: Embree builds its BVH on the first cast
         timer = PartTimer()
         fan_caster = _FanCaster(caster, timer)
         rng_for = timer.wrap(STREAMS, functools.partial(frame_rng, k))
@@ -185,7 +161,7 @@ def run_frames(
                 rain_mmph,
             )
             t1 = time.process_time()
-        raw_cast(ref, o, d, far)
+        raw_cast(ref, o, d, far, _POOL)
         t2 = time.process_time()
         if k >= warmup:
             rows["total"].append((t1 - t0) * 1e3)
