@@ -370,3 +370,19 @@ def highway(n_vehicles: int = 8, seed: int = 0, **kw: float) -> Scene:
             )
         )
     return Scene(tuple(vehicles), **kw)  # type: ignore[arg-type]
+
+
+def three_frames(scene: Scene, seeds: tuple[int, int]) -> list[Frame]:
+    """Three frames of `scene` (0.1 s apart): a pair drawn with seeds[0], then the next frame of a pair drawn
+    with seeds[1], its pose one more step of the same ego motion (a sequence for the runner)."""
+    p, q = make_pair(scene, seed=seeds[0]), make_pair(scene, seed=seeds[1])
+    third = Frame(
+        p.next.timestamp_us + 100_000,
+        p.next.pose @ np.linalg.inv(p.current.pose) @ p.next.pose,
+        q.next.lidar,
+        q.next.radar,
+        None,
+        q.next.truth,
+        q.next.radar_truth,
+    )
+    return [p.current, p.next, third]

@@ -5,7 +5,7 @@ import json
 
 import h5py
 import numpy as np
-from dogflow_synth import Scene, Vehicle, make_pair
+from dogflow_synth import Scene, Vehicle, three_frames
 
 from dogflow.h5io import read_scene, write_scene
 from scenarios.run_dogflow import run_frames, run_h5
@@ -13,19 +13,9 @@ from scenarios.run_tables import format_tables
 
 
 def _frames():
-    scene = Scene((Vehicle((130.0, 3.5), 0.0, (25.0, 0.0)),), lidar_points=12_000, radar_static=200)
-    p = make_pair(scene, seed=5)
-    q = make_pair(scene, seed=6)
-    third = q.next.__class__(
-        p.next.timestamp_us + 100_000,
-        p.next.pose @ np.linalg.inv(p.current.pose) @ p.next.pose,
-        q.next.lidar,
-        q.next.radar,
-        None,
-        q.next.truth,
-        q.next.radar_truth,
+    return three_frames(
+        Scene((Vehicle((130.0, 3.5), 0.0, (25.0, 0.0)),), lidar_points=12_000, radar_static=200), (5, 6)
     )
-    return [p.current, p.next, third]
 
 
 def test_run_frames_outputs_and_h5(tmp_path):

@@ -17,22 +17,13 @@ from dogflow.metrics import EvalConfig, FlowMetrics
 from dogflow.pipeline import estimate_flow
 from dogflow.stage_metrics import StageMetrics
 from scenarios.run_dogflow import run_h5
-from tests.dogflow.dogflow_synth import Scene, Vehicle, make_pair
+from tests.dogflow.dogflow_synth import Scene, Vehicle, three_frames
 
 
 def _three_frames() -> list[Frame]:
-    scene = Scene((Vehicle((125.0, 3.5), 0.0, (25.0, 0.0)),), lidar_points=6000, radar_static=150)
-    p, q = make_pair(scene, seed=11), make_pair(scene, seed=12)
-    third = Frame(
-        p.next.timestamp_us + 100_000,
-        p.next.pose @ np.linalg.inv(p.current.pose) @ p.next.pose,
-        q.next.lidar,
-        q.next.radar,
-        None,
-        q.next.truth,
-        q.next.radar_truth,
+    return three_frames(
+        Scene((Vehicle((125.0, 3.5), 0.0, (25.0, 0.0)),), lidar_points=6000, radar_static=150), (11, 12)
     )
-    return [p.current, p.next, third]
 
 
 def _value(text: str) -> float | None:
