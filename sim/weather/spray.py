@@ -187,70 +187,119 @@ def plume_returns(
     s, model = weather.surface, weather.model
     if not tracks or len(rays) == 0:
         return Particles.concatenate([])
-    times, group = time_groups(rays.times_s)
     thr = detection_threshold(spec)
     floor = min_candidate_ratio(spec, model)
-    finite = np.isfinite(limit_m)
-    reach_m = np.minimum(limit_m, spec.max_range_m)  # a beam without a hard target ends at max range
-    columns = np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T, np.float64)
-    found: list[tuple[int, PlumeSpecies, Crossings]] = []
-    for index in sorted({i for i, _ in tracks}):
-        motion = scene.objects[index].motion
-        assert motion is not None
-        poses = PosesAt.of(motion, times)
-        for kind in sorted({p.species.kind for i, p in tracks if i == index}):
-            plume = [p for i, p in tracks if i == index and p.species.kind == kind]
-            species = plume[0].species
-            find = _crossings_compiled if compiled else _crossings_numpy
-            floor_depth = floor_depth_of(spec, model, species)
-            c = find(
-                spec, model, plume, columns, poses, group, reach_m, finite, s.spray_echo_range_m, floor_depth
-            )
-            if len(c.rows):
-                found.append((index, species, c))
-    if not found:
+    plumes = [
+        [p for i, p in tracks if i == index and p.species.kind == kind]
+        for index in sorted({i for i, _ in tracks})
+        for kind in sorted({p.species.kind for i, p in tracks if i == index})
+    ]
+    sources = [next(i for i, p in tracks if p is plume[0]) for plume in plumes]
+    on = (_sweep_compiled if compiled else _sweep_numpy)(spec, weather, plumes, scene, sources, rays, limit_m)
+    if not (on.hard.any() or len(on.echo_rows)):
         return Particles.concatenate([])
-    echo_cells = [c.cell_depth[c.echo] / c.cell_q[c.echo] for _, _, c in found]
-    counts = np.split(rng.poisson(np.concatenate(echo_cells)), np.cumsum([len(e) for e in echo_cells])[:-1])
+    counts = rng.poisson(on.echo_depth / on.echo_q)  # the echo cells, plume by plume
+    drawn = counts * on.echo_q
+    hard = np.isfinite(limit_m)[on.echo_rows]
+    depth = np.bincount(on.echo_rows, weights=np.where(hard, drawn, 0.0), minlength=len(rays))
     parts: list[Particles] = []
-    rest_rows, rest, rest_var, echo_rows, echo_depth = [], [], [], [], []
-    for (index, species, c), count in zip(found, counts, strict=True):
-        drawn = count * c.cell_q[c.echo]
-        hard = finite[c.rows]
-        undrawn = np.where(c.echo, 0.0, c.cell_depth)[hard]  # an echo cell not drawn joins the rest
-        rest_rows.append(c.rows[hard])
-        rest.append(c.depth[hard] + undrawn)
-        rest_var.append(c.depth_var[hard] + c.cell_q[hard] * undrawn)
-        echoed = np.flatnonzero(c.echo)
-        echo_rows.append(c.rows[echoed])
-        echo_depth.append(np.where(hard[echoed], drawn, 0.0))
+    bounds = np.concatenate([[0], np.cumsum(on.echo_counts)])
+    for index, plume, lo, hi in zip(sources, plumes, bounds[:-1], bounds[1:], strict=True):
+        if hi == lo:
+            continue
+        species, echoed = plume[0].species, slice(lo, hi)
         # the echoes of the drawn cells
-        an, cell = c.entry_m[echoed], np.column_stack([c.entry_m[echoed], c.cell_end_m[echoed]])
-        loud = np.flatnonzero(drawn >= floor_depth_of(spec, model, species) * an**2)
+        an, cell = on.echo_entry_m[echoed], np.column_stack([on.echo_entry_m[echoed], on.echo_end_m[echoed]])
+        loud = np.flatnonzero(drawn[echoed] >= floor_depth_of(spec, model, species) * an**2)
         power, range_m = cloud_echo(
-            model, species, s.spray_echo_range_m, cell[loud], drawn[loud], alpha_per_m, compiled
+            model, species, s.spray_echo_range_m, cell[loud], drawn[echoed][loud], alpha_per_m, compiled
         )
         power *= model.near_field_coupling / thr
         ok = np.flatnonzero(power >= floor)
         intensity = power[ok] * range_m[ok] ** 2 * thr / model.near_field_coupling
         z = np.zeros(len(ok))
-        rows = c.rows[echoed[loud[ok]]]
+        rows = on.echo_rows[echoed][loud[ok]]
         parts.append(_particles(rows, range_m[ok], z, power[ok], intensity, species.kind, index))
-    n = len(rays)
-    hard_rows = np.concatenate(rest_rows)
-    mean = np.bincount(hard_rows, weights=np.concatenate(rest), minlength=n)
-    var = np.bincount(hard_rows, weights=np.concatenate(rest_var), minlength=n)
-    depth = np.bincount(np.concatenate(echo_rows), weights=np.concatenate(echo_depth), minlength=n)
-    beams = np.flatnonzero(np.bincount(hard_rows, minlength=n))
+    beams = np.flatnonzero(on.hard)
     drawn_rest = np.zeros(len(beams))
-    some = np.flatnonzero(var[beams] > 0)
-    m, v = mean[beams[some]], var[beams[some]]
+    some = np.flatnonzero(on.rest_var[beams] > 0)
+    m, v = on.rest_depth[beams[some]], on.rest_var[beams[some]]
     drawn_rest[some] = rng.poisson(m * m / v) * (v / m)
-    entry = np.full(n, np.inf)
-    np.minimum.at(entry, hard_rows, np.concatenate([c.entry_m[finite[c.rows]] for _, _, c in found]))
     z = np.zeros(len(beams))
-    parts.insert(0, _particles(beams, entry[beams], depth[beams] + drawn_rest, z, z, 0, -1))
+    parts.insert(0, _particles(beams, on.entry_m[beams], depth[beams] + drawn_rest, z, z, 0, -1))
     return Particles.concatenate(parts)
+
+
+@dataclass(frozen=True, eq=False)
+class SprayOnBeams:
+    """What the P plumes of a sweep leave on its B beams, for `plume_returns`' draws.
+
+    Per beam (B,): rest_depth L and rest_var V, the sums over the beam's hard-target crossings of the
+    expected depth of the droplets not in a drawn echo cell and of Q f tau over them; entry_m, the
+    nearest entry of such a crossing (inf: none); hard, whether it has one. The E drawn echo cells,
+    plume by plume (each plume's in beam order): echo_rows (E,) their beams, echo_entry_m, echo_end_m,
+    echo_depth (expected one-way depth), echo_q (Q f of their droplets); echo_counts (P,) per plume."""
+
+    rest_depth: Array
+    rest_var: Array
+    entry_m: Array
+    hard: Array
+    echo_rows: Array
+    echo_entry_m: Array
+    echo_end_m: Array
+    echo_depth: Array
+    echo_q: Array
+    echo_counts: Array
+
+
+def _sweep_numpy(
+    spec: LidarSpec,
+    weather: Weather,
+    plumes: list[list[TrackPlume]],
+    scene: Scene,
+    sources: list[int],
+    rays: LidarRays,
+    limit_m: Array,
+) -> SprayOnBeams:
+    """`SprayOnBeams` from each plume's `Crossings` (`_crossings_numpy`), summed per beam by bincount in
+    the plumes' order: the reference of spray_kernel.sweep_plumes."""
+    model, n = weather.model, len(rays)
+    times, group = time_groups(rays.times_s)
+    finite = np.isfinite(limit_m)
+    reach_m = np.minimum(limit_m, spec.max_range_m)  # a beam without a hard target ends at max range
+    columns = np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T, np.float64)
+    found = []
+    for index, plume in zip(sources, plumes, strict=True):
+        motion = scene.objects[index].motion
+        assert motion is not None
+        poses = PosesAt.of(motion, times)
+        floor_depth = floor_depth_of(spec, model, plume[0].species)
+        echo_m = weather.surface.spray_echo_range_m
+        found.append(
+            _crossings_numpy(spec, model, plume, columns, poses, group, reach_m, finite, echo_m, floor_depth)
+        )
+    rest_rows, rest, rest_var = [], [], []
+    for c in found:
+        hard = finite[c.rows]
+        undrawn = np.where(c.echo, 0.0, c.cell_depth)[hard]  # an echo cell not drawn joins the rest
+        rest_rows.append(c.rows[hard])
+        rest.append(c.depth[hard] + undrawn)
+        rest_var.append(c.depth_var[hard] + c.cell_q[hard] * undrawn)
+    hard_rows = np.concatenate(rest_rows)
+    entry = np.full(n, np.inf)
+    np.minimum.at(entry, hard_rows, np.concatenate([c.entry_m[finite[c.rows]] for c in found]))
+    return SprayOnBeams(
+        np.bincount(hard_rows, weights=np.concatenate(rest), minlength=n),
+        np.bincount(hard_rows, weights=np.concatenate(rest_var), minlength=n),
+        entry,
+        np.bincount(hard_rows, minlength=n) > 0,
+        np.concatenate([c.rows[c.echo] for c in found]),
+        np.concatenate([c.entry_m[c.echo] for c in found]),
+        np.concatenate([c.cell_end_m[c.echo] for c in found]),
+        np.concatenate([c.cell_depth[c.echo] for c in found]),
+        np.concatenate([c.cell_q[c.echo] for c in found]),
+        np.array([np.count_nonzero(c.echo) for c in found], np.int64),
+    )
 
 
 def floor_depth_of(spec: LidarSpec, model: WeatherModel, species: PlumeSpecies) -> float:
@@ -329,39 +378,55 @@ def _scalars(model: WeatherModel, plume: list[TrackPlume], echo_m: float, floor_
     )
 
 
-def _crossings_compiled(
+def _sweep_compiled(
     spec: LidarSpec,
-    model: WeatherModel,
-    plume: list[TrackPlume],
-    columns: Array,
-    poses: PosesAt,
-    group: Array,
-    reach_m: Array,
-    finite: Array,
-    echo_m: float,
-    floor_depth: float,
-) -> Crossings:
-    """`Crossings` by spray_kernel.plume_crossings (columns (6, B): the world beams' x, y, z, dx, dy, dz)."""
-    p = plume[0]
-    beam = np.array(
-        [spec.aperture_m, spec.beam_divergence_mrad, p.species.diameter_mm * 1e-3, EXTINCTION_EFFICIENCY]
+    weather: Weather,
+    plumes: list[list[TrackPlume]],
+    scene: Scene,
+    sources: list[int],
+    rays: LidarRays,
+    limit_m: Array,
+) -> SprayOnBeams:
+    """`SprayOnBeams` by spray_kernel.sweep_plumes: every beam against every plume in one pass."""
+    model = weather.model
+    times, group = time_groups(rays.times_s)
+    columns = np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T, np.float64)
+    poses = np.empty((len(times), len(plumes), 5))
+    for k, index in enumerate(sources):
+        motion = scene.objects[index].motion
+        assert motion is not None
+        at = PosesAt.of(motion, times)
+        poses[:, k, 0], poses[:, k, 1], poses[:, k, 2:] = at.cos, at.sin, at.centre
+    tracks = np.zeros((len(plumes), max(len(plume) for plume in plumes)))
+    for k, plume in enumerate(plumes):
+        tracks[k, : len(plume)] = [q.track_y_m for q in plume]
+    echo_m = weather.surface.spray_echo_range_m
+    rest, rest_var, entry, hard, rows, cells, counts = spray_kernel.sweep_plumes(
+        columns,
+        group,
+        np.minimum(limit_m, spec.max_range_m),  # a beam without a hard target ends at max range
+        np.isfinite(limit_m),
+        poses,
+        np.array([_wedge_constants(plume) for plume in plumes]),
+        np.array([_spread_constants(plume[0]) for plume in plumes]),
+        tracks,
+        np.array([len(plume) for plume in plumes], np.int64),
+        np.array([_beam_constants(spec, plume[0]) for plume in plumes]),
+        np.array(
+            [
+                _scalars(model, plume, echo_m, floor_depth_of(spec, model, plume[0].species))
+                for plume in plumes
+            ]
+        ),
     )
-    return Crossings(
-        *spray_kernel.plume_crossings(
-            columns,
-            group,
-            poses.cos,
-            poses.sin,
-            np.ascontiguousarray(poses.centre, np.float64),
-            _wedge_constants(plume),
-            np.array(_spread_constants(p)),
-            np.array([q.track_y_m for q in plume], np.float64),
-            beam,
-            _scalars(model, plume, echo_m, floor_depth),
-            reach_m,
-            finite,
-        )
+    return SprayOnBeams(
+        rest, rest_var, entry, hard, rows[:, 1].copy(), *(cells[:, k].copy() for k in range(4)), counts
     )
+
+
+def _beam_constants(spec: LidarSpec, p: TrackPlume) -> tuple[float, float, float, float]:
+    """aperture (m), divergence (mrad), droplet diameter (m) and Q of the kernels' `droplet_q`."""
+    return spec.aperture_m, spec.beam_divergence_mrad, p.species.diameter_mm * 1e-3, EXTINCTION_EFFICIENCY
 
 
 def _crossings_numpy(

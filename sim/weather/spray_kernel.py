@@ -48,24 +48,35 @@ def _cdf(u: float) -> float:
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
+def _sigma(
+    x: float, dx: float, e: float, rear: float, v: float, s0_sq: float, two_k: float
+) -> tuple[float, float]:
+    """(age, sigma_y) at t = e on a body-frame beam (x_r, v, sigma_0^2, 2 K), as spray.py computes them:
+    age max((x_r - (x + e dx)) / v, 0), sigma sqrt(sigma_0^2 + 2 K age)."""
+    age = max((rear - (x + e * dx)) / v, 0.0)
+    return age, math.sqrt(s0_sq + two_k * age)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _cell_depth(
-    x: float,
     y: float,
-    dx: float,
     dy: float,
     e0: float,
     e1: float,
-    spread: Array,
+    age0: float,
+    sa: float,
+    age1: float,
+    sb: float,
+    s0_sq: float,
+    two_k: float,
     tracks: Array,
+    p: int,
+    n_tracks: int,
     scale: float,
     tail: float,
 ) -> float:
-    """spray._segment_depth of one cell [e0, e1] of one body-frame beam (spread: x_r, v, sigma_0^2, 2 K)."""
-    rear, v, s0_sq, two_k = spread[0], spread[1], spread[2], spread[3]
-    age0 = max((rear - (x + e0 * dx)) / v, 0.0)
-    age1 = max((rear - (x + e1 * dx)) / v, 0.0)
-    sa = math.sqrt(s0_sq + two_k * age0)
-    sb = math.sqrt(s0_sq + two_k * age1)
+    """spray._segment_depth of one cell [e0, e1] of one body-frame beam, the ends' ages and sigma_y given
+    (`_sigma`: a cell shares them with its neighbours)."""
     sm = math.sqrt(s0_sq + two_k * (0.5 * (age1 + age0)))
     dt = e1 - e0
     y0, y1 = y + e0 * dy, y + e1 * dy
@@ -74,8 +85,8 @@ def _cell_depth(
     du = 1e-9 if abs(du) < 1e-9 else du
     weight = dt * inv / du
     lateral = 0.0
-    for q in range(len(tracks)):
-        ua = (y0 - tracks[q]) * inv
+    for q in range(n_tracks):
+        ua = (y0 - tracks[p, q]) * inv
         ub = ua + du
         if (ua > tail and ub > tail) or (ua < -tail and ub < -tail):
             continue  # the cell lies beyond `tail` sigma of this track (spray.TRACK_TAIL_SIGMAS)
@@ -84,10 +95,10 @@ def _cell_depth(
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _droplet_q(r: float, beam: Array) -> float:
-    """Q f of one droplet at range r (beam: aperture m, divergence mrad, droplet diameter m, Q)."""
-    ratio = beam[2] / (beam[0] + r * beam[1] * 1e-3)
-    return beam[3] * min(ratio * ratio, 1.0)
+def _droplet_q(r: float, beam: Array, p: int) -> float:
+    """Q f of one droplet at range r (beam[p]: aperture m, divergence mrad, droplet diameter m, Q)."""
+    ratio = beam[p, 2] / (beam[p, 0] + r * beam[p, 1] * 1e-3)
+    return beam[p, 3] * min(ratio * ratio, 1.0)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -98,143 +109,288 @@ def _drawn(lam: float, n_min: float, log_skip: float) -> bool:
     return n_min <= lam or n_min - lam - n_min * math.log(n_min / lam) >= log_skip
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _wedge(
+    bx: float,
+    by: float,
+    bz: float,
+    bdx: float,
+    bdy: float,
+    bdz: float,
+    wedge: Array,
+    p: int,
+    t0: float,
+    t1: float,
+) -> tuple[float, float]:
+    """spray.wedge_interval of one body-frame beam, t in [t0, t1] (wedge: x_r, v, v_t, T, H, band lo, hi):
+    the exact interval after all six conditions, or t1 <= t0 as soon as one leaves it empty (max and min
+    are exact, so the order of the conditions does not change a non-empty result)."""
+    v, v_t = wedge[p, 1], wedge[p, 2]
+    s_o = (wedge[p, 0] - bx) / v
+    s_dot = bdx * (-1.0 / v)
+    for k in range(6):
+        if k == 0:
+            a, b = s_o, s_dot
+        elif k == 1:
+            a, b = wedge[p, 3] - s_o, -s_dot
+        elif k == 2:
+            a, b = by - wedge[p, 5], bdy
+        elif k == 3:
+            a, b = wedge[p, 6] - by, -bdy
+        elif k == 4:
+            a, b = bz, bdz
+        else:
+            a, b = wedge[p, 4] - v_t * s_o - bz, -v_t * s_dot - bdz
+        if b > 0:
+            t0 = max(t0, -a / b)
+        elif b < 0:
+            t1 = min(t1, -a / b)
+        elif a < 0:
+            t1 = -np.inf
+        if not t1 > t0:
+            break
+    return t0, t1
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _beyond_tracks(
+    y: float,
+    dy: float,
+    t0: float,
+    t1: float,
+    sa: float,
+    sb: float,
+    tracks: Array,
+    p: int,
+    n_tracks: int,
+    tail: float,
+) -> bool:
+    """Whether the crossing [t0, t1] stays beyond `tail` sigma_y (sigma_y at its ends sa, sb: the larger
+    is its largest) on one side of every track, with a margin (1e-9 relative, 1e-12 m) over the float
+    error of the cells' own test: then `_cell_depth` gives every one of its cells 0.0 exactly."""
+    limit = tail * max(sa, sb) * (1.0 + 1e-9) + 1e-12
+    ya, yb = y + t0 * dy, y + t1 * dy
+    for q in range(n_tracks):
+        da, db = ya - tracks[p, q], yb - tracks[p, q]
+        if not ((da > limit and db > limit) or (da < -limit and db < -limit)):
+            return False
+    return True
+
+
 @numba.njit(cache=True, error_model="numpy")
-def plume_crossings(
+def _grown(rows: Array, cells: Array) -> tuple[Array, Array]:
+    """The echo-cell buffers (E, 2) int and (E, 4) float at twice their length, their rows kept."""
+    m = len(rows)
+    more_rows = np.empty((2 * m, 2), np.int64)
+    more_cells = np.empty((2 * m, 4))
+    more_rows[:m] = rows
+    more_cells[:m] = cells
+    return more_rows, more_cells
+
+
+CULL_ANGLE_RAD = 1e-6  # margins of the cull (`_cull`), far above the float error of its geometry
+CULL_MARGIN_M = 1e-3
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _cull(columns: Array, group: Array, poses: Array, wedge: Array) -> Array:
+    """(G, P, 4) per beam time group and plume, what a beam of the group must do to reach the plume:
+    point within [lo, hi] (rad) of the direction c (world azimuth) and reach a horizontal distance d (m);
+    (c, lo, hi, d). The plume's wedge lies in the body-frame box [x_r - v T, x_r] x [lo, hi] (y) x
+    [0, H]; seen from the group's origin (its first beam's; the box grown by the other beams' distance
+    from it and CULL_MARGIN_M), it spans the azimuths c + [lo, hi] (grown by CULL_ANGLE_RAD) and lies d
+    away. A group whose origin is inside the box culls nothing (lo, hi = -4, 4; d = -1). Conservative: a
+    beam that fails it cannot meet the wedge, so culling it leaves every result as it was."""
+    n_groups, n_plumes = poses.shape[0], poses.shape[1]
+    first = np.full(n_groups, -1, np.int64)
+    spread = np.zeros(n_groups)
+    for i in range(columns.shape[1]):
+        g = group[i]
+        if first[g] < 0:
+            first[g] = i
+        else:
+            j = first[g]
+            spread[g] = max(
+                spread[g], math.hypot(columns[0, i] - columns[0, j], columns[1, i] - columns[1, j])
+            )
+    out = np.empty((n_groups, n_plumes, 4))
+    for g in range(n_groups):
+        j = first[g]
+        for p in range(n_plumes):
+            out[g, p, 0], out[g, p, 1], out[g, p, 2], out[g, p, 3] = 0.0, -4.0, 4.0, -1.0
+            if j < 0:
+                continue
+            c, s = poses[g, p, 0], poses[g, p, 1]
+            ex, ey = columns[0, j] - poses[g, p, 2], columns[1, j] - poses[g, p, 3]
+            ox, oy = c * ex + s * ey, c * ey - s * ex
+            grow = spread[g] + CULL_MARGIN_M
+            x0, x1 = wedge[p, 0] - wedge[p, 1] * wedge[p, 3] - grow, wedge[p, 0] + grow
+            y0, y1 = wedge[p, 5] - grow, wedge[p, 6] + grow
+            gx, gy = max(x0 - ox, 0.0, ox - x1), max(y0 - oy, 0.0, oy - y1)
+            if gx == 0.0 and gy == 0.0:
+                continue  # the origin is inside the box
+            centre = math.atan2(0.5 * (y0 + y1) - oy, 0.5 * (x0 + x1) - ox)
+            lo, hi = 0.0, 0.0
+            for corner in range(4):
+                cx = x0 if corner < 2 else x1
+                cy = y0 if corner % 2 == 0 else y1
+                d = math.atan2(cy - oy, cx - ox) - centre
+                d = d - 2.0 * math.pi if d > math.pi else (d + 2.0 * math.pi if d < -math.pi else d)
+                lo, hi = min(lo, d), max(hi, d)
+            world = centre + math.atan2(s, c)  # body azimuth + heading
+            world = (
+                world - 2.0 * math.pi
+                if world > math.pi
+                else (world + 2.0 * math.pi if world < -math.pi else world)
+            )
+            out[g, p, 0], out[g, p, 1], out[g, p, 2] = world, lo - CULL_ANGLE_RAD, hi + CULL_ANGLE_RAD
+            out[g, p, 3] = math.hypot(gx, gy) * (1.0 - 1e-9) - CULL_MARGIN_M
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def sweep_plumes(
     columns: Array,
     group: Array,
-    cos: Array,
-    sin: Array,
-    centre: Array,
+    reach: Array,
+    finite: Array,
+    poses: Array,
     wedge: Array,
     spread: Array,
     tracks: Array,
+    n_tracks: Array,
     beam: Array,
     scalars: Array,
-    reach: Array,
-    finite: Array,
-) -> tuple[Array, Array, Array, Array, Array, Array, Array, Array]:
-    """spray._crossings_numpy in one pass over the world beams (columns (6, B): x, y, z, dx, dy, dz).
+) -> tuple[Array, Array, Array, Array, Array, Array, Array]:
+    """spray._sweep_numpy in one pass over the world beams (columns (6, B): x, y, z, dx, dy, dz), each
+    beam against the P plumes in their order (what spray._crossings_numpy does per plume).
 
-    wedge (7,): x_r, v, v_t, T, H, band lo, hi. spread (4,): x_r, v, sigma_0^2, 2 K. tracks (Q,): track y.
-    beam (4,): aperture (m), divergence (mrad), droplet diameter (m), Q. scalars (10,): the depth scale
-    extinction_per_kg m' / H, t_lo, the echo range, the pulse length, spray.floor_depth_of, the ln of
-    spray.ECHO_SKIP_PROBABILITY, spray.TRACK_TAIL_SIGMAS, spray.QUADRATURE_SPLITS, and the echo cells'
-    depth bound, spray._echo_cap and spray.ECHO_DENSITY_CAP / sigma_0. reach, finite (B,):
-    where each beam ends, whether at a hard target. Returns the fields of spray.Crossings (R,)."""
-    rear, v, v_t, lifetime, height, lo, hi = (
-        wedge[0],
-        wedge[1],
-        wedge[2],
-        wedge[3],
-        wedge[4],
-        wedge[5],
-        wedge[6],
-    )
-    scale, t_lo, echo_m, pulse_m, floor_per_t0_sq, log_skip, tail, cells = (
-        scalars[0],
-        scalars[1],
-        scalars[2],
-        scalars[3],
-        scalars[4],
-        scalars[5],
-        scalars[6],
-        int(scalars[7]),
-    )
-    cap_scale, density_cap = scalars[8], scalars[9]
-    slope = -1.0 / v
-    n = columns.shape[1]
-    rows = np.empty(n, np.int64)
-    entry = np.empty(n)
-    tau = np.empty(n)
-    q_tau = np.empty(n)
-    cell_end = np.empty(n)
-    cell_tau = np.empty(n)
-    cell_q = np.empty(n)
-    echo = np.zeros(n, np.bool_)
+    poses (G, P, 5): cos, sin of the heading and the centre x, y, z of plume p's vehicle at each beam time
+    group. Per plume p: wedge (P, 7): x_r, v, v_t, T, H, band lo, hi; spread (P, 4): x_r, v, sigma_0^2,
+    2 K; tracks (P, Q) the track y (the first n_tracks (P,)); beam (P, 4): aperture (m), divergence
+    (mrad), droplet diameter (m), Q; scalars (P, 10): the depth scale extinction_per_kg m' / H, t_lo, the
+    echo range, the pulse length, spray.floor_depth_of, ln spray.ECHO_SKIP_PROBABILITY,
+    spray.TRACK_TAIL_SIGMAS, spray.QUADRATURE_SPLITS, and the echo cells' depth bound, spray._echo_cap
+    and spray.ECHO_DENSITY_CAP / sigma_0. reach, finite (B,): where each beam ends, whether at a hard
+    target. Returns the fields of spray.SprayOnBeams: rest depth, rest variance, entry, hard (B,), the
+    drawn echo cells' (plume, row) (E, 2) and (entry, end, depth, Q f) (E, 4), plume-major (stable), and
+    the number of echo cells of each plume (P,). A beam's sums run over the plumes in order from 0.0, as
+    numpy's bincount over the plumes' crossings in order."""
+    n, n_plumes = columns.shape[1], wedge.shape[0]
+    rest = np.zeros(n)
+    rest_var = np.zeros(n)
+    entry = np.full(n, np.inf)
+    hard = np.zeros(n, np.bool_)
+    echo_rows = np.empty((max(n, 16), 2), np.int64)
+    echo_cells = np.empty((max(n, 16), 4))
+    per_plume = np.zeros(n_plumes, np.int64)
     m = 0
+    cull = _cull(columns, group, poses, wedge)
     for i in range(n):
         g = group[i]
-        c, s = cos[g], sin[g]
-        ex = columns[0, i] - centre[g, 0]
-        ey = columns[1, i] - centre[g, 1]
-        bx = c * ex + s * ey
-        by = c * ey - s * ex
-        bz = columns[2, i] - centre[g, 2]
-        bdx = c * columns[3, i] + s * columns[4, i]
-        bdy = c * columns[4, i] - s * columns[3, i]
-        bdz = columns[5, i]
-        s_o = (rear - bx) / v
-        s_dot = bdx * slope
-        t0 = t_lo
-        t1 = reach[i]
-        for k in range(6):
-            if k == 0:
-                a, b = s_o, s_dot
-            elif k == 1:
-                a, b = lifetime - s_o, -s_dot
-            elif k == 2:
-                a, b = bz, bdz
-            elif k == 3:
-                a, b = height - v_t * s_o - bz, -v_t * s_dot - bdz
-            elif k == 4:
-                a, b = by - lo, bdy
-            else:
-                a, b = hi - by, -bdy
-            if b > 0:
-                t0 = max(t0, -a / b)
-            elif b < 0:
-                t1 = min(t1, -a / b)
-            elif a < 0:
-                t1 = -np.inf
+        ox, oy, oz = columns[0, i], columns[1, i], columns[2, i]
+        wdx, wdy, wdz = columns[3, i], columns[4, i], columns[5, i]
+        on_target = finite[i]
+        azimuth, run = math.atan2(wdy, wdx), reach[i] * math.hypot(wdx, wdy)
+        for p in range(n_plumes):
+            off = azimuth - cull[g, p, 0]
+            off = off - 2.0 * math.pi if off > math.pi else (off + 2.0 * math.pi if off < -math.pi else off)
+            if off < cull[g, p, 1] or off > cull[g, p, 2] or run < cull[g, p, 3]:
+                continue  # the beam cannot meet the plume's box (`_cull`)
+            c, s = poses[g, p, 0], poses[g, p, 1]
+            ex = ox - poses[g, p, 2]
+            ey = oy - poses[g, p, 3]
+            bx = c * ex + s * ey
+            by = c * ey - s * ex
+            bz = oz - poses[g, p, 4]
+            bdx = c * wdx + s * wdy
+            bdy = c * wdy - s * wdx
+            t0, t1 = _wedge(bx, by, bz, bdx, bdy, wdz, wedge, p, scalars[p, 1], reach[i])
             if not t1 > t0:
-                break
-        if not t1 > t0:
-            continue
-        near = t0 < echo_m
-        if not (finite[i] or near):
-            continue
-        drawn = False
-        end = t0
-        depth, qc, total, weighted = 0.0, 0.0, 0.0, 0.0
-        probed = False
-        if near:  # the echo cell, one pulse length from the entry, if its depth bound can reach the floor
-            cell = min(t1, t0 + pulse_m)
-            q_cell = _droplet_q(0.5 * (cell + t0), beam)
-            n_min = floor_per_t0_sq * (t0 * t0) / q_cell  # droplets whose echo would reach the floor
-            cap = cap_scale * min(density_cap * (cell - t0), 1.0 / abs(bdy))
-            if _drawn(cap / q_cell, n_min, log_skip):
-                probed = True
-                end, qc = cell, q_cell
-                depth = _cell_depth(bx, by, bdx, bdy, t0, end, spread, tracks, scale, tail)
-                drawn = _drawn(depth / qc, n_min, log_skip)
-        if not (finite[i] or drawn):
-            continue
-        if finite[i]:  # the rest of the crossing in cells uniform in sigma_y (spray.split_uniform_in_sigma)
+                continue
+            near = t0 < scalars[p, 2]
+            if not (on_target or near):
+                continue  # a sky beam can only echo
+            rear, v, s0_sq, two_k = spread[p, 0], spread[p, 1], spread[p, 2], spread[p, 3]
+            nt, scale, tail = n_tracks[p], scalars[p, 0], scalars[p, 6]
+            age_t0, sigma_t0 = _sigma(bx, bdx, t0, rear, v, s0_sq, two_k)
+            sigma_t1 = _sigma(bx, bdx, t1, rear, v, s0_sq, two_k)[1]
+            if _beyond_tracks(by, bdy, t0, t1, sigma_t0, sigma_t1, tracks, p, nt, tail):
+                if on_target:  # every cell's depth is 0.0: the sums keep their bits
+                    entry[i] = min(entry[i], t0)
+                    hard[i] = True
+                continue
+            drawn = probed = False
+            end = t0
+            depth, qc = 0.0, 0.0
+            age_end, sigma_end = 0.0, 0.0
+            if near:  # the echo cell, one pulse length from the entry, if its depth bound can reach the floor
+                cell = min(t1, t0 + scalars[p, 3])
+                q_cell = _droplet_q(0.5 * (cell + t0), beam, p)
+                n_min = scalars[p, 4] * (t0 * t0) / q_cell  # droplets whose echo would reach the floor
+                cap = scalars[p, 8] * min(scalars[p, 9] * (cell - t0), 1.0 / abs(bdy))
+                if _drawn(cap / q_cell, n_min, scalars[p, 5]):
+                    probed = True
+                    end, qc = cell, q_cell
+                    age_end, sigma_end = _sigma(bx, bdx, end, rear, v, s0_sq, two_k)
+                    depth = _cell_depth(
+                        by,
+                        bdy,
+                        t0,
+                        end,
+                        age_t0,
+                        sigma_t0,
+                        age_end,
+                        sigma_end,
+                        s0_sq,
+                        two_k,
+                        tracks,
+                        p,
+                        nt,
+                        scale,
+                        tail,
+                    )
+                    drawn = _drawn(depth / qc, n_min, scalars[p, 5])
+            if drawn:
+                if m == len(echo_rows):
+                    echo_rows, echo_cells = _grown(echo_rows, echo_cells)
+                echo_rows[m, 0], echo_rows[m, 1] = p, i
+                echo_cells[m, 0], echo_cells[m, 1], echo_cells[m, 2], echo_cells[m, 3] = t0, end, depth, qc
+                per_plume[p] += 1
+                m += 1
+            if not on_target:
+                continue
+            # the rest of the crossing in cells uniform in sigma_y (spray.split_uniform_in_sigma)
             start = end  # behind a probed echo cell, else t0
-            parts = cells - 1 if probed else cells
-            sa = math.sqrt(spread[2] + spread[3] * max((rear - (bx + start * bdx)) / v, 0.0))
-            sb = math.sqrt(spread[2] + spread[3] * max((rear - (bx + t1 * bdx)) / v, 0.0))
-            e0 = start
+            parts = int(scalars[p, 7]) - 1 if probed else int(scalars[p, 7])
+            age_a, sa = (age_end, sigma_end) if probed else (age_t0, sigma_t0)
+            sb = sigma_t1
+            total, weighted = 0.0, 0.0
+            e0, age0, s0 = start, age_a, sa
             for j in range(1, parts + 1):
                 kk = j / parts
                 e1 = start + (t1 - start) * (kk * (2.0 * sa + kk * (sb - sa)) / (sa + sb))
-                d = _cell_depth(bx, by, bdx, bdy, e0, e1, spread, tracks, scale, tail)
+                age1, s1 = _sigma(bx, bdx, e1, rear, v, s0_sq, two_k)
+                d = _cell_depth(by, bdy, e0, e1, age0, s0, age1, s1, s0_sq, two_k, tracks, p, nt, scale, tail)
                 total += d
-                weighted += _droplet_q(0.5 * (e1 + e0), beam) * d
-                e0 = e1
-        rows[m], entry[m], cell_end[m], echo[m] = i, t0, end, drawn
-        cell_tau[m], cell_q[m], tau[m], q_tau[m] = depth, qc, total, weighted
-        m += 1
-    return (
-        rows[:m].copy(),
-        entry[:m].copy(),
-        tau[:m].copy(),
-        q_tau[:m].copy(),
-        cell_end[:m].copy(),
-        cell_tau[:m].copy(),
-        cell_q[:m].copy(),
-        echo[:m].copy(),
-    )
+                weighted += _droplet_q(0.5 * (e1 + e0), beam, p) * d
+                e0, age0, s0 = e1, age1, s1
+            undrawn = 0.0 if drawn else depth  # an echo cell not drawn joins the rest
+            rest[i] += total + undrawn
+            rest_var[i] += weighted + qc * undrawn
+            entry[i] = min(entry[i], t0)
+            hard[i] = True
+    start_of = np.zeros(n_plumes, np.int64)
+    for p in range(1, n_plumes):
+        start_of[p] = start_of[p - 1] + per_plume[p - 1]
+    rows_out = np.empty((m, 2), np.int64)
+    cells_out = np.empty((m, 4))
+    for k in range(m):  # counting sort by plume, stable: each plume's cells stay in beam order
+        p = echo_rows[k, 0]
+        rows_out[start_of[p]] = echo_rows[k]
+        cells_out[start_of[p]] = echo_cells[k]
+        start_of[p] += 1
+    return rest, rest_var, entry, hard, rows_out, cells_out, per_plume
 
 
 @numba.njit(cache=True, error_model="numpy")

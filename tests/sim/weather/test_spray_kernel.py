@@ -9,18 +9,17 @@ import numpy as np
 import pytest
 
 from sim.lidar import LidarRays, sweep_rays
-from sim.motion import PosesAt, RigidMotion, time_groups
+from sim.motion import RigidMotion
 from sim.rig import minimal_rig
 from sim.scene import SceneObject
 from sim.simulate import SimConfig, Simulator
 from sim.weather import Weather
 from sim.weather.extinction import extinction
 from sim.weather.spray import (
-    Crossings,
-    _crossings_compiled,
-    _crossings_numpy,
+    SprayOnBeams,
+    _sweep_compiled,
+    _sweep_numpy,
     cloud_echo,
-    floor_depth_of,
     plume_returns,
     track_plumes,
 )
@@ -124,29 +123,23 @@ def test_compiled_returns_and_draws_equal_the_numpy_path_on_a_simulated_sweep(we
 
 
 @pytest.mark.parametrize("weather", [RAIN, SNOW], ids=["spray", "snow"])
-def test_compiled_crossings_equal_the_numpy_reference_field_by_field(weather):
+def test_compiled_sweep_equals_the_numpy_reference_field_by_field(weather):
     sim = convoy(weather)
     rays, limit = hand_built_beams()
     tracks = track_plumes(sim.scene, weather, 0.0)
-    times, group = time_groups(rays.times_s)
-    columns = np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T)
-    reach, finite = np.minimum(limit, SPEC.max_range_m), np.isfinite(limit)
-    seen = 0
-    for index in sorted({i for i, _ in tracks}):
-        plume = [p for i, p in tracks if i == index]
-        poses = PosesAt.of(sim.scene.objects[index].motion, times)
-        floor = floor_depth_of(SPEC, weather.model, plume[0].species)
-        found = [
-            find(SPEC, weather.model, plume, columns, poses, group, reach, finite, 15.0, floor)
-            for find in (_crossings_numpy, _crossings_compiled)
-        ]
-        for name in Crossings.__dataclass_fields__:
-            x, y = getattr(found[0], name), getattr(found[1], name)
-            assert x.dtype == y.dtype, name
-            np.testing.assert_array_equal(x, y, err_msg=name)
-        seen += len(found[0])
-        assert (found[0].depth > 0).any() and found[0].echo.any() and not found[0].echo.all()
-    assert seen > 1000
+    plumes = [[p for i, p in tracks if i == index] for index in sorted({i for i, _ in tracks})]
+    sources = sorted({i for i, _ in tracks})
+    found = [
+        find(SPEC, weather, plumes, sim.scene, sources, rays, limit)
+        for find in (_sweep_numpy, _sweep_compiled)
+    ]
+    for name in SprayOnBeams.__dataclass_fields__:
+        x, y = getattr(found[0], name), getattr(found[1], name)
+        assert x.dtype == y.dtype, name
+        np.testing.assert_array_equal(x, y, err_msg=name)
+    a = found[0]
+    assert a.hard.sum() > 500 and (a.rest_depth > 0).any() and len(a.echo_rows) > 100
+    assert (a.echo_counts > 0).sum() >= 2  # echo cells of several plumes, plume by plume
 
 
 def test_compiled_cloud_echo_equals_the_numpy_path():
