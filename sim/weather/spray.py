@@ -32,10 +32,13 @@ entirely beyond TRACK_TAIL_SIGMAS of a track gets none of its depth, and an echo
 the Chernoff bound of its count reaching the floor is below ECHO_SKIP_PROBABILITY (1e-9 per cell; its
 depth still dims the hard target: it joins the beam's moment-matched Poisson draw of the other droplets).
 
-The per-beam geometry (crossings, cells, depths) runs in the numba kernel spray_kernel.plume_crossings,
-which repeats `_crossings_numpy`'s float operations in the same order (bit-identical); the numpy
-functions here are its reference (`compiled=False`, or USE_COMPILED = False). The draws are numpy's in
-both, from the same Generator in the same order.
+The per-beam geometry (crossings, cells, depths, and their sums per beam over all plumes) runs in one
+pass of the numba kernel spray_kernel.sweep_plumes, which repeats the float operations of `_sweep_numpy`
+(per plume `_crossings_numpy`, then bincount) in the same order (bit-identical); the numpy functions
+here are its reference (`compiled=False`, or USE_COMPILED = False). The kernel takes two shortcuts that
+change no result: it culls a beam whose horizontal path cannot reach a plume's bounding box, and skips the
+cells of a crossing that stays beyond TRACK_TAIL_SIGMAS of every track (each of them would get 0.0). The
+draws are numpy's in both, from the same Generator in the same order.
 """
 
 from __future__ import annotations
@@ -167,8 +170,9 @@ def plume_returns(
 ) -> Particles:
     """Monte Carlo droplets of the plumes on every beam in front of its hard target (limit_m (N,)).
 
-    Per vehicle and species (its tracks share rear, height, speed), the beam crossings (`Crossings`, by
-    `_crossings_numpy` or the compiled spray_kernel.plume_crossings): the part [t0, t1] of a beam inside
+    Per vehicle and species (a plume: its tracks share rear, height, speed), the beam crossings
+    (`Crossings`, summed per beam into `SprayOnBeams` by `_sweep_numpy` or the compiled
+    spray_kernel.sweep_plumes): the part [t0, t1] of a beam inside
     the wedge (and the tracks' 5 sigma band) is exact (`wedge_interval`); a beam entering within
     spray_echo_range_m gets an echo cell one pulse length from its entry, and a beam with a hard target
     the rest of its crossing in cells uniform in sigma_y (QUADRATURE_SPLITS cells in all). Draws, from rng
@@ -180,8 +184,8 @@ def plume_returns(
          V the sum of Q f tau over them, N ~ Poisson(L^2 / V) droplets of depth V / L each, so the drawn
          depth has the mean L and the variance V of independent cell-by-cell Poisson counts.
     The hard target loses exp(-2 (drawn echo cells + rest)): one depth-only particle per beam, at its
-    nearest plume entry. compiled (default USE_COMPILED): the crossings by the numba kernel, bit-identical
-    to the numpy reference (False); the draws are the same.
+    nearest plume entry. compiled (default USE_COMPILED): the crossings and sums by the numba kernel,
+    bit-identical to the numpy reference (False); the draws are the same.
     """
     compiled = USE_COMPILED if compiled is None else compiled
     s, model = weather.surface, weather.model
@@ -388,6 +392,23 @@ def _sweep_compiled(
     limit_m: Array,
 ) -> SprayOnBeams:
     """`SprayOnBeams` by spray_kernel.sweep_plumes: every beam against every plume in one pass."""
+    rest, rest_var, entry, hard, rows, cells, counts = spray_kernel.sweep_plumes(
+        *_kernel_arguments(spec, weather, plumes, scene, sources, rays, limit_m)
+    )
+    entry_m, end_m, depth, q = (np.ascontiguousarray(c) for c in cells.T)
+    return SprayOnBeams(rest, rest_var, entry, hard, rows[:, 1].copy(), entry_m, end_m, depth, q, counts)
+
+
+def _kernel_arguments(
+    spec: LidarSpec,
+    weather: Weather,
+    plumes: list[list[TrackPlume]],
+    scene: Scene,
+    sources: list[int],
+    rays: LidarRays,
+    limit_m: Array,
+) -> tuple[Array, ...]:
+    """The arguments of spray_kernel.sweep_plumes (its docstring) for the plumes on a sweep's beams."""
     model = weather.model
     times, group = time_groups(rays.times_s)
     columns = np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T, np.float64)
@@ -401,7 +422,8 @@ def _sweep_compiled(
     for k, plume in enumerate(plumes):
         tracks[k, : len(plume)] = [q.track_y_m for q in plume]
     echo_m = weather.surface.spray_echo_range_m
-    rest, rest_var, entry, hard, rows, cells, counts = spray_kernel.sweep_plumes(
+    floor_depths = [floor_depth_of(spec, model, plume[0].species) for plume in plumes]
+    return (
         columns,
         group,
         np.minimum(limit_m, spec.max_range_m),  # a beam without a hard target ends at max range
@@ -412,15 +434,7 @@ def _sweep_compiled(
         tracks,
         np.array([len(plume) for plume in plumes], np.int64),
         np.array([_beam_constants(spec, plume[0]) for plume in plumes]),
-        np.array(
-            [
-                _scalars(model, plume, echo_m, floor_depth_of(spec, model, plume[0].species))
-                for plume in plumes
-            ]
-        ),
-    )
-    return SprayOnBeams(
-        rest, rest_var, entry, hard, rows[:, 1].copy(), *(cells[:, k].copy() for k in range(4)), counts
+        np.array([_scalars(model, plume, echo_m, f) for plume, f in zip(plumes, floor_depths, strict=True)]),
     )
 
 

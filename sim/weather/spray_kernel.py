@@ -1,14 +1,17 @@
 """Compiled (numba) beam-plume crossing work of sim.weather.spray, bit-identical to its numpy reference.
 
-`plume_crossings` does, in one pass over the beams of a sweep, what the numpy reference
-sim.weather.spray._crossings_numpy does in whole-array steps for one vehicle's plume: the beams into the
-vehicle's body frame, their wedge interval (a beam leaves at the first wedge condition it fails), the
-echo cell's expected depth and whether its droplets are drawn, and the expected depth of the rest of a
-hard-target beam's crossing in cells uniform in sigma_y. It repeats the reference's float operations in
-the same order (no fastmath: no reassociation or fused multiply-add), and the normal CDF is a table
-interpolation without exp (`TAIL`, spray.normal_cdf), so no library function can differ in the last bit
-(the one log, of the echo decision's Chernoff bound, decides a comparison with ln 1e-9). `bilinear` is
-spray._bilinear. The random draws stay in numpy (sim.weather.spray), from one Generator for both paths.
+`sweep_plumes` does, in one pass over the beams of a sweep and for each beam over every plume, what the
+numpy reference sim.weather.spray._sweep_numpy does in whole-array steps plume by plume: the beam into
+the vehicle's body frame, its wedge interval, the echo cell's expected depth and whether its droplets
+are drawn, the expected depth of the rest of a hard-target beam's crossing in cells uniform in sigma_y,
+and the beam's sums over the plumes. It repeats the reference's float operations in the same order (no
+fastmath: no reassociation or fused multiply-add; a cell edge's sigma_y is computed once and shared by
+the two cells that meet there, the same float), and the normal CDF is a table interpolation without exp
+(`TAIL`, spray.normal_cdf), so no library function can differ in the last bit (the one log, of the echo
+decision's Chernoff bound, decides a comparison with ln 1e-9). Two shortcuts leave every result as it
+is: `_cull` (a beam that cannot reach a plume's bounding box) and `_beyond_tracks` (a crossing whose
+cells would all get 0.0). `bilinear` is spray._bilinear. The random draws stay in numpy
+(sim.weather.spray), from one Generator for both paths.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The compiled spray kernel (sim.weather.spray_kernel) against the numpy reference path of
-sim.weather.spray: bit-identical crossings (rows, entries, cell depths, droplet sizes, echo decisions),
-echoes, returns and random draws, on hand-built beams (across, along and up the tracks, sky beams, beams
-from inside the plume) and on the beams of simulated sweeps in spray and in lifted snow."""
+sim.weather.spray: bit-identical per-beam sums, echo cells (entries, depths, droplet sizes, echo
+decisions), echoes, returns and random draws, on hand-built beams (across, along and up the tracks, sky
+beams, beams from inside the plume) and on the beams of simulated sweeps in spray and in lifted snow."""
 
 import dataclasses
 
