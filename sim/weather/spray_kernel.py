@@ -106,10 +106,18 @@ def _droplet_q(r: float, beam: Array, p: int) -> float:
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _drawn(lam: float, n_min: float, log_skip: float) -> bool:
-    """spray._echo_drawn: lam > 0, and n_min <= lam or the Chernoff bound of P(N >= n_min) >= the skip."""
+    """spray._echo_drawn: lam > 0, and n_min <= lam or the Chernoff bound of P(N >= n_min) >= the skip.
+    Without the log where ln x >= 2 (x - 1) / (x + 1) (x = n_min / lam > 1) already puts the bound,
+    at most -(n_min - lam)^2 / (n_min + lam), below the skip with a margin over the float error of both
+    expressions: the same decision."""
     if not lam > 0.0:
         return False
-    return n_min <= lam or n_min - lam - n_min * math.log(n_min / lam) >= log_skip
+    if n_min <= lam:
+        return True
+    gap = n_min - lam
+    if -gap * gap / (n_min + lam) < log_skip - 1e-12 * (n_min + lam) - 1e-9:
+        return False
+    return n_min - lam - n_min * math.log(n_min / lam) >= log_skip
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")

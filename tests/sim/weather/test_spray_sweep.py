@@ -1,6 +1,7 @@
 """The two shortcuts of the compiled sweep (sim.weather.spray_kernel.sweep_plumes) that the numpy reference
 does not take, each checked against the reference's own geometry: the box cull never drops a beam that
-meets a plume's wedge, and a crossing judged beyond every track's 5 sigma gets 0.0 from every cell."""
+meets a plume's wedge, a crossing judged beyond every track's 5 sigma gets 0.0 from every cell, and the
+echo decision without its log decides as the numpy one."""
 
 import numpy as np
 
@@ -8,9 +9,11 @@ from sim.lidar import LidarRays
 from sim.motion import PosesAt, time_groups
 from sim.weather import spray_kernel
 from sim.weather.spray import (
+    ECHO_SKIP_PROBABILITY,
     QUADRATURE_SPLITS,
     TRACK_TAIL_SIGMAS,
     BodyRays,
+    _echo_drawn,
     _kernel_arguments,
     segment_depth,
     split_uniform_in_sigma,
@@ -108,3 +111,20 @@ def test_a_crossing_beyond_every_track_gets_zero_depth_from_every_cell():
         assert beyond.sum() >= 0.5 * np.count_nonzero(depth == 0.0)
         flagged += int(beyond.sum())
     assert flagged > 200
+
+
+def test_the_compiled_echo_decision_equals_the_numpy_one_around_the_bound():
+    # lam over nine decades and n_min from just above lam to 10 lam: the log-free shortcut of
+    # spray_kernel._drawn acts on part of them, the log on the rest, around ln 1e-9 included
+    rng = np.random.default_rng(8)
+    m = 40000
+    lam = 10.0 ** rng.uniform(-3.0, 6.0, m)
+    n_min = lam * (1.0 + 10.0 ** rng.uniform(-4.0, 1.0, m))
+    q = 10.0 ** rng.uniform(-6.0, -3.0, m)  # Q f: the numpy decision takes depths, not counts
+    entry = np.sqrt(n_min * q)  # n_min = floor_depth entry^2 / (Q f) with the floor depth 1
+    reference = _echo_drawn(lam * q, q, entry, 1.0)
+    skip = np.log(ECHO_SKIP_PROBABILITY)
+    counts, needed = (lam * q) / q, 1.0 * (entry * entry) / q  # the kernel's own operands
+    compiled = np.array([spray_kernel._drawn(a, b, skip) for a, b in zip(counts, needed, strict=True)])
+    assert 0.2 < reference.mean() < 0.8
+    np.testing.assert_array_equal(compiled, reference)
