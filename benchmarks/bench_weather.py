@@ -1,6 +1,6 @@
 """Weather cost: the same lidar frame in clear weather and in every weather preset, side by side in one run.
 
-    python benchmarks/bench_weather.py [--frames N] [--rig truckscenes|minimal]
+    python benchmarks/bench_weather.py [--frames N] [--rig truckscenes|minimal] [--road-only]
 
 Scene: the highway_convoy library scenario (motorway, truck convoy, cars, guardrails); rig: TruckScenes-like
 (6 lidars, 283k rays per frame). Two measurements of wall time, clear and weather interleaved frame by frame
@@ -14,6 +14,7 @@ and traffic: heavy rain with its wet road (film from the rain rate, mirror image
 wet road after rain (1 mm film, no rain, no spray) and heavy snow with its snow-covered road and lifted snow,
 each against clear ("frame" only); the spray rows also with the numpy reference path of sim.weather.spray
 (`USE_COMPILED = False`, bit-identical output) to show the compiled kernels' gain in the same run.
+--road-only: the road and traffic rows alone (the spray cost, without the presets before them).
 Target: the weather adds at most 50 % to a lidar frame. Prints; asserts nothing about time.
 """
 
@@ -63,6 +64,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--rig", choices=("truckscenes", "minimal"), default="truckscenes")
+    ap.add_argument("--road-only", action="store_true", help="only the road and traffic rows")
     args = ap.parse_args()
     rig = truckscenes_rig() if args.rig == "truckscenes" else minimal_rig()
     scene = build(load_scenario("highway_convoy")).scene
@@ -78,7 +80,7 @@ def main() -> None:
     )
     worst_frame = worst_model = 0.0
     for name, preset in WEATHER_PRESETS.items():
-        if preset.is_clear:
+        if preset.is_clear or args.road_only:
             continue
         weather = dataclasses.replace(preset, spray=False, water_film_mm=0.0, road_snow_cover=0.0)
         sim = Simulator(scene, rig, 0, SimConfig(weather=weather))
@@ -102,7 +104,10 @@ def main() -> None:
             f"{name:15s}{c_ms:9.1f}{w_ms:9.1f}{w_ms / c_ms:7.2f}{model_ms:9.1f}{100 * model_ms / c_ms:6.0f}%"
             f"{statistics.median(points):9,.0f}{statistics.median(clutter):9,.0f}"
         )
-    print(f"largest frame ratio weather / clear: {worst_frame:.2f}; largest model share: {worst_model:.0%}")
+    if not args.road_only:
+        print(
+            f"largest frame ratio weather / clear: {worst_frame:.2f}; largest model share: {worst_model:.0%}"
+        )
     heavy = WEATHER_PRESETS["heavy_rain"]
     surface = {
         "heavy rain, wet road": dataclasses.replace(heavy, spray=False),
