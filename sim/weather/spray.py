@@ -193,12 +193,9 @@ def plume_returns(
         return Particles.concatenate([])
     thr = detection_threshold(spec)
     floor = min_candidate_ratio(spec, model)
-    plumes = [
-        [p for i, p in tracks if i == index and p.species.kind == kind]
-        for index in sorted({i for i, _ in tracks})
-        for kind in sorted({p.species.kind for i, p in tracks if i == index})
-    ]
-    sources = [next(i for i, p in tracks if p is plume[0]) for plume in plumes]
+    keys = sorted({(i, p.species.kind) for i, p in tracks})  # a plume per vehicle and species
+    plumes = [[p for i, p in tracks if (i, p.species.kind) == key] for key in keys]
+    sources = [i for i, _ in keys]
     on = (_sweep_compiled if compiled else _sweep_numpy)(spec, weather, plumes, scene, sources, rays, limit_m)
     if not (on.hard.any() or len(on.echo_rows)):
         return Particles.concatenate([])
