@@ -35,16 +35,18 @@ import numpy as np
 from dogflow.errors import InputError
 from sim.articulation import ArticulatedTrailer
 from sim.motion import PosesAt
-from sim.raycast.culling import AZIMUTH_BINS, DirectionBins, cone_test, leaf_boxes
+from sim.raycast.culling import DirectionBins, cone_test, leaf_boxes
 from sim.raycast.kernels import (
+    CHUNK_GEOMETRY,
     bounds3,
+    chunk_pairs,
     distinct_groups,
-    gather_rays,
     near_in_body_numpy,
     near_pairs,
+    pack_open_rays,
+    ray_chunks,
     rays_meeting_boxes,
     refine_hits,
-    swept_pairs,
 )
 from sim.raycast.sweep import CruisingMotions, is_cruising
 from sim.scene import Scene
@@ -180,8 +182,6 @@ class _Rays:
 
     def __init__(self, o: Array, d: Array, d32: Array, group: Array):
         self.o, self.d, self.d32, self.group = o, d, d32, group
-        self._bins: DirectionBins | None = None
-        self._by_bin: Array | None = None
 
     def __len__(self) -> int:
         return len(self.o)
@@ -189,19 +189,6 @@ class _Rays:
     def take(self, rows: Array) -> _Rays:
         take = np.take
         return _Rays(take(self.o, rows, 0), take(self.d, rows, 0), take(self.d32, rows, 0), self.group[rows])
-
-    @property
-    def bins(self) -> DirectionBins:
-        if self._bins is None:
-            self._bins = DirectionBins(self.d32)
-        return self._bins
-
-    @property
-    def by_bin(self) -> Array:
-        """(N, 6) origins and directions in bucket order (the culling kernel reads them in sequence)."""
-        if self._by_bin is None:
-            self._by_bin = gather_rays(self.o, self.d, self.bins.order)
-        return self._by_bin
 
 
 def time_groups_of_runs(t: Array) -> tuple[Array, Array]:
@@ -214,15 +201,6 @@ def time_groups_of_runs(t: Array) -> tuple[Array, Array]:
     return times, np.repeat(run_group, np.diff(np.append(starts, len(t))))
 
 
-def _scanned(start: Array, first_bin: Array, span: Array) -> int:
-    """How many rays the swept-sphere culling reads: those of each mesh's span[r] buckets from
-    first_bin[r] (wrapping), bucket b starting at start[b] (B + 1,) of the bucket order."""
-    n_bins = len(start) - 1
-    end = first_bin + np.minimum(span, n_bins)
-    wrap = np.maximum(end - n_bins, 0)  # the buckets past the last one, from bucket 0 (start[0] = 0)
-    return int(np.sum(start[np.minimum(end, n_bins)] - start[first_bin] + start[wrap]))
-
-
 def _distinct(g: Array) -> tuple[Array, Array]:
     """Distinct values (U,) of g (M,) and each sample's index into them (M,); O(M) for sorted g."""
     if len(g) > 1 and bool(np.all(g[1:] >= g[:-1])):
@@ -230,6 +208,58 @@ def _distinct(g: Array) -> tuple[Array, Array]:
         return g[np.concatenate([[True], change])], np.concatenate([[0], np.cumsum(change)])
     values, inverse = np.unique(g, return_inverse=True)
     return values, inverse
+
+
+TIME_SLICES = 16
+"""Time slices of a cast for the chunked culling: a mesh's sphere is swept over its chunk's slice (a lidar
+frame's 100 ms: ~6 ms, a car at 30 m/s grows its sphere by 9 cm instead of 1.5 m)."""
+INCOHERENT_PAIRS = 2_000_000  # rays x meshes above which rays in no useful order are chunked by azimuth
+INCOHERENT_BAND = 0.25  # mean band half-width (sine) of the chunks above which the rays are in no order
+
+
+def _no_hits(n: int) -> tuple[Array, Array, Array, Array, Array]:
+    return (
+        np.full(n, np.inf),
+        np.full(n, -1, np.int32),
+        np.full(n, -1, np.int32),
+        np.zeros((n, 3)),
+        np.zeros(n),
+    )
+
+
+class _FastCast:
+    """The state of one fast-mode cast: float64 rays o, d (N, 3), their time groups (N,) into the
+    distinct times (G,) and those groups' time slices (`TIME_SLICES`), the hits so far (best, obj, tri,
+    updated in place), which rays are still open (not stopped by the own body), each actor hit's row in
+    the pose table, and the pose tables (cos, sin, centre) of the moving meshes cast so far."""
+
+    def __init__(self, o: Array, d: Array, group: Array, times: Array, best: Array, obj: Array, tri: Array):
+        self.o, self.d, self.group, self.times = o, d, group, times
+        self.best, self.obj, self.tri = best, obj, tri
+        self.open_ = np.ones(len(o), dtype=bool)
+        self.pose_row = np.full(len(o), -1, dtype=np.int64)
+        self._tables: list[tuple[Array, Array, Array]] = []
+        self._rows = 0
+        slices = min(TIME_SLICES, len(times))
+        edges = np.linspace(times[0], times[-1], slices + 1)
+        self.slice_of_group = np.clip(np.searchsorted(edges, times, side="right") - 1, 0, slices - 1)
+        first = np.searchsorted(self.slice_of_group, np.arange(slices))
+        last = np.searchsorted(self.slice_of_group, np.arange(slices), side="right") - 1
+        empty = last < first  # no time falls in it: any span will do
+        self.slice_lo = times[np.where(empty, 0, first)]
+        self.slice_hi = times[np.where(empty, 0, last)]
+
+    def add_poses(self, cos: Array, sin: Array, centre: Array) -> int:
+        """Append a pose table; returns the row its first pose has in the stacked table."""
+        self._tables.append((cos, sin, centre))
+        self._rows += len(cos)
+        return self._rows - len(cos)
+
+    def pose_table(self) -> tuple[Array, Array, Array]:
+        if not self._tables:
+            return np.zeros(1), np.zeros(1), np.zeros((1, 3))
+        cos, sin, centre = zip(*self._tables, strict=True)
+        return np.concatenate(cos), np.concatenate(sin), np.concatenate(centre)
 
 
 @dataclass(frozen=True, eq=False)
@@ -382,21 +412,25 @@ class SceneCaster:
         _check_rays(origins_m, directions, times, tmax)
         if in_ego is not None and (in_ego.origins_m.shape != (n, 3) or in_ego.directions.shape != (n, 3)):
             raise InputError(f"ego-frame rays must have shape ({n}, 3), as the world rays")
+        if n == 0:
+            return RayHits(np.array(tmax, dtype=np.float64), *_no_hits(0)[1:])
+        if self.mode == "reference" or self._tilted:
+            return self._cast_reference(origins_m, directions, times, tmax, in_ego)
+        return self._cast_fast(origins_m, directions, times, tmax, in_ego)
+
+    def _cast_reference(
+        self, origins_m: Array, directions: Array, times: Array, tmax: Array, in_ego: EgoFrameRays | None
+    ) -> RayHits:
+        """The reference: the own body, then the static world and the actors mesh by mesh in numpy."""
+        n = len(origins_m)
         best = np.array(tmax, dtype=np.float64)
         obj = np.full(n, -1, dtype=np.int32)
         tri = np.full(n, -1, dtype=np.int32)
-        if n == 0:
-            return RayHits(best, obj, tri, np.zeros((0, 3)), np.zeros(0))
-        distinct_times, group = time_groups_of_runs(
-            times
-        )  # every moving mesh is evaluated at these times only
+        distinct_times, group = time_groups_of_runs(times)  # every moving mesh is evaluated at these only
         rays = _Rays(origins_m, directions, np.ascontiguousarray(directions, dtype=np.float32), group)
         poses: dict[int, ActorPoses] = {}
         if self._ego_slots:
-            known = {}
-            if in_ego is not None and self.mode == "fast" and not self._tilted:
-                known = self._own_body_rows(in_ego, distinct_times)
-            poses = self._cast_moving(self._ego_slots, rays, distinct_times, best, obj, tri, known)
+            poses = self._cast_moving(self._ego_slots, rays, distinct_times, best, obj, tri)
         open_rows = np.flatnonzero(obj < 0)  # rays the own body did not stop
         if len(open_rows) == n:
             poses.update(self._cast_world(rays, distinct_times, best, obj, tri))
@@ -404,7 +438,37 @@ class SceneCaster:
             b, ob, tr = best[open_rows], obj[open_rows], tri[open_rows]
             poses.update(self._cast_world(rays.take(open_rows), distinct_times, b, ob, tr))
             best[open_rows], obj[open_rows], tri[open_rows] = b, ob, tr
-        return self._refine(origins_m, directions, tmax, obj, tri, best, poses, group, len(distinct_times))
+        return self._refine_numpy(
+            origins_m, directions, tmax, obj, tri, best, poses, group, len(distinct_times)
+        )
+
+    def _cast_fast(
+        self, o: Array, d: Array, times: Array, tmax: Array, in_ego: EgoFrameRays | None
+    ) -> RayHits:
+        """The fast mode: the own body (its candidates culled in the ego frame when in_ego is given), the
+        static world on the open rays packed in one pass, every actor through the chunked culling
+        (`_cast_moving_fast`), then the compiled refinement with the pose row each actor hit was cast at."""
+        n = len(o)
+        best = np.array(tmax, dtype=np.float64)
+        obj = np.full(n, -1, dtype=np.int32)
+        tri = np.full(n, -1, dtype=np.int32)
+        distinct_times, group = time_groups_of_runs(times)
+        cast = _FastCast(o, d, group, distinct_times, best, obj, tri)
+        if self._ego_slots:
+            known = self._own_body_rows(in_ego, distinct_times) if in_ego is not None else {}
+            self._cast_moving_fast(self._ego_slots, cast, known)
+            cast.open_ = obj < 0  # rays the own body did not stop go on to the world
+        if self._static is not None:
+            rows, o32, d32 = pack_open_rays(o, d, cast.open_, self._offset)
+            if len(rows):
+                geom, prim, tt = self._static.first_hit(o32, d32, best[rows])
+                h = geom >= 0
+                hit = rows[h]
+                obj[hit], tri[hit], best[hit] = self._static_index[geom[h]], prim[h], tt[h]
+        if self._actor_slots:
+            self._cast_moving_fast(self._actor_slots, cast, {})
+        cos, sin, centre = cast.pose_table()
+        return self._refine(o, d, tmax, obj, tri, best, cast.pose_row, cos, sin, centre)
 
     def _cast_world(
         self, rays: _Rays, times: Array, best: Array, obj: Array, tri: Array
@@ -426,17 +490,13 @@ class SceneCaster:
         best: Array,
         obj: Array,
         tri: Array,
-        known: dict[int, Array] | None = None,
     ) -> dict[int, ActorPoses]:
         """Cast the rays that may reach each moving mesh `slots` (into the moving indices), in slot order
-        (a later mesh only replaces a hit it is nearer than); returns the poses used, by object index.
-        known: per slot, a superset of the rows that can reach it (fast mode; `_own_body_rows`)."""
+        (a later mesh only replaces a hit it is nearer than); returns the poses used, by object index."""
         reached = self._reachable(slots, rays, times, float(best.max()))
         if len(reached.slots) == 0:
             return {}
-        if self.mode == "reference" or self._tilted:
-            return self._cast_each(reached, rays, times, best, obj, tri)
-        return self._cast_batched(reached, rays, times, best, obj, tri, known or {})
+        return self._cast_each(reached, rays, times, best, obj, tri)
 
     def _reachable(self, slots: list[int], rays: _Rays, times: Array, reach_m: float) -> _Reached:
         """The meshes whose bounding sphere, swept over the rays' time span, the rays can reach within
@@ -528,62 +588,54 @@ class SceneCaster:
             poses[index] = ActorPoses(pose, groups)
         return poses
 
-    def _cast_batched(
-        self,
-        reached: _Reached,
-        rays: _Rays,
-        times: Array,
-        best: Array,
-        obj: Array,
-        tri: Array,
-        known: dict[int, Array],
-    ) -> dict[int, ActorPoses]:
-        """Every reached mesh at once: candidates (for a mesh in `known`, among its known rows), their time
-        groups, sphere test and body-frame rays in compiled passes; the poses evaluated once per mesh at
-        its candidates' times; then one backend call per mesh in slot order, each ray's far limit its
-        nearest hit so far."""
-        first_bin, span = DirectionBins.azimuth_windows(reached.axes, reached.cos_half, reached.inside)
-        if np.all(span >= AZIMUTH_BINS):  # the own body: every ray, no buckets needed
-            order, start = np.zeros(0, np.int64), np.zeros(AZIMUTH_BINS + 1, np.int64)
-            by_bin = np.zeros((0, 6))
-        else:
-            order, start = rays.bins.order, rays.bins.start
-            by_bin = rays.by_bin if _scanned(start, first_bin, span) > 2 * len(rays) else np.zeros((0, 6))
-        known_lo, known_hi = np.full(len(span), -1, np.int64), np.full(len(span), -1, np.int64)
+    def _cast_moving_fast(self, slots: list[int], cast: _FastCast, known: dict[int, Array]) -> None:
+        """Every moving mesh `slots` at once: the candidates of each (its open rays meeting its bounding
+        sphere swept over their chunk's time slice, `ray_chunks` / `chunk_pairs`; a mesh in `known`: among
+        its known rows), their time groups, sphere and box test and body-frame rays in compiled passes, the
+        poses evaluated once per mesh at its candidates' times; then one backend call per mesh in slot
+        order, each ray's far limit its nearest hit so far. Updates cast's hits and pose rows in place."""
+        n_slices = len(cast.slice_lo)
+        centres, swept = self._slice_spheres(slots, cast)
+        known_lo, known_hi = np.full(len(slots), -1, np.int64), np.full(len(slots), -1, np.int64)
         known_rows = [np.zeros(0, np.int64)]
-        for row, k in enumerate(reached.slots.tolist()):
+        for row, k in enumerate(slots):
             if k in known:
                 known_lo[row] = sum(map(len, known_rows))
                 known_rows.append(known[k])
                 known_hi[row] = known_lo[row] + len(known[k])
-        offsets, rows = swept_pairs(
-            rays.o,
-            rays.d,
-            by_bin,
+        order = np.zeros(0, np.int64)
+        if np.all(known_lo >= 0):
+            geo, chunk_slice = np.zeros((0, CHUNK_GEOMETRY)), np.zeros(0, np.int64)
+        else:
+            args = (cast.group, cast.open_, cast.best, cast.slice_of_group, n_slices)
+            geo, chunk_slice = ray_chunks(cast.o, cast.d, order, *args)
+            if len(cast.o) * len(slots) > INCOHERENT_PAIRS and np.mean(geo[:, 6]) > INCOHERENT_BAND:
+                order = DirectionBins(cast.d).order  # rays in no useful order: chunk them by azimuth
+                geo, chunk_slice = ray_chunks(cast.o, cast.d, order, *args)
+        offsets, rows = chunk_pairs(
+            cast.o,
+            cast.d,
             order,
-            start,
-            first_bin,
-            span,
-            reached.centres,
-            reached.swept,
-            best,
+            geo,
+            chunk_slice,
+            cast.open_,
+            cast.best,
+            centres,
+            swept,
             known_lo,
             known_hi,
             np.concatenate(known_rows),
         )
-        local, flat_groups, group_offsets = distinct_groups(rows, offsets, rays.group, len(times))
-        meshes = np.flatnonzero(np.diff(offsets) > 0)
-        if len(meshes) == 0:
-            return {}
-        cos, sin, centre = self._poses_by_mesh(reached.slots, times[flat_groups], group_offsets)
-        pose_list = [
-            PosesAt(cos[a:b], sin[a:b], centre[a:b])
-            for a, b in zip(group_offsets[meshes].tolist(), group_offsets[meshes + 1].tolist(), strict=True)
-        ]
-        slot = reached.slots
+        if len(rows) == 0:
+            return
+        local, flat_groups, group_offsets = distinct_groups(rows, offsets, cast.group, len(cast.times))
+        slot = np.asarray(slots, dtype=np.int64)
+        cos, sin, centre = self._poses_by_mesh(slot, cast.times[flat_groups], group_offsets)
+        first_pose = cast.add_poses(cos, sin, centre)
+        best = cast.best
         near_offsets, near, along, body_o, body_d = near_pairs(
-            rays.o,
-            rays.d,
+            cast.o,
+            cast.d,
             rows,
             offsets,
             local,
@@ -596,28 +648,41 @@ class SceneCaster:
             self._boxes[slot],
             best,
         )
-        poses: dict[int, ActorPoses] = {}
         changed = False  # whether an earlier mesh of this pass shortened some ray
-        for row, pose in zip(meshes.tolist(), pose_list, strict=True):
+        for row in np.flatnonzero(np.diff(near_offsets) > 0).tolist():
             a, b = int(near_offsets[row]), int(near_offsets[row + 1])
-            if a == b:
-                continue
-            cand = rows[near[a:b]]
+            pairs = near[a:b]
+            cand = rows[pairs]
             o32, d32 = body_o[a:b], body_d[a:b]
-            k = int(reached.slots[row])
+            k = slots[row]
             if changed:  # the sphere test against the nearest hit so far, as mesh by mesh
                 keep = np.flatnonzero(along[a:b] - self._radii[k] <= best[cand])
-                cand, o32, d32 = cand[keep], o32[keep], d32[keep]
+                cand, o32, d32, pairs = cand[keep], o32[keep], d32[keep], pairs[keep]
                 if len(cand) == 0:
                     continue
-            index = self._actors[k]
             geom, prim, tt = self._actor_intersectors[k].first_hit(o32, d32, best[cand])
             h = geom >= 0
             if h.any():
-                obj[cand[h]], tri[cand[h]], best[cand[h]] = index, prim[h], tt[h]
+                hit = cand[h]
+                cast.obj[hit], cast.tri[hit], best[hit] = self._actors[k], prim[h], tt[h]
+                cast.pose_row[hit] = first_pose + group_offsets[row] + local[pairs[h]]
                 changed = True
-            poses[index] = ActorPoses(pose, flat_groups[group_offsets[row] : group_offsets[row + 1]])
-        return poses
+
+    def _slice_spheres(self, slots: list[int], cast: _FastCast) -> tuple[Array, Array]:
+        """Bounding spheres of the meshes `slots` swept over each time slice of the cast and over its whole
+        span: centres (S + 1, R, 3), radii (S + 1, R) (row S: the whole span, `_sweep`; a mesh that is not
+        cruising has that one in every row)."""
+        n_slices = len(cast.slice_lo)
+        whole_c, whole_r = self._sweep(slots, float(cast.times[0]), float(cast.times[-1]))
+        centres = np.repeat(whole_c[None], n_slices + 1, axis=0)
+        swept = np.repeat(whole_r[None], n_slices + 1, axis=0)
+        cruise = self._cruise_row[slots]
+        rows = np.flatnonzero(cruise >= 0)
+        if len(rows) and n_slices > 1:
+            slice_c, slice_r = self._cruising.swept_spans(cast.slice_lo, cast.slice_hi)
+            centres[:n_slices, rows] = slice_c[:, cruise[rows]]
+            swept[:n_slices, rows] = slice_r[:, cruise[rows]]
+        return centres, swept
 
     def _poses_by_mesh(self, slots: Array, times: Array, offsets: Array) -> tuple[Array, Array, Array]:
         """Heading cos, sin (U,) and centre (U, 3) of moving meshes slots (R,) at times (U,), mesh r's
@@ -646,25 +711,14 @@ class SceneCaster:
         obj: Array,
         tri: Array,
         t_backend: Array,
-        poses: dict[int, ActorPoses],
-        group: Array,
-        n_groups: int,
+        pose_row: Array,
+        cos: Array,
+        sin: Array,
+        centre: Array,
     ) -> RayHits:
-        """Exact float64 distances and world normals from the hit triangles' planes, the hits on moving
-        meshes moved to the world at their rays' times (compiled in fast mode, else _refine_numpy)."""
-        if self.mode == "reference" or self._tilted:
-            return self._refine_numpy(o, d, tmax, obj, tri, t_backend, poses, group, n_groups)
-        pose_row = np.full(len(o), -1, dtype=np.int64)
-        meshes = list(poses)
-        if meshes:  # each hit's row in the poses of all meshes, stacked: one search for all
-            rank = np.full(len(self.scene.objects), -1, dtype=np.int64)
-            rank[meshes] = np.arange(len(meshes))
-            keys = np.concatenate([r * n_groups + poses[m].groups for r, m in enumerate(meshes)])
-            order = np.argsort(keys)
-            rows = np.flatnonzero((obj >= 0) & self._is_actor[np.maximum(obj, 0)])
-            wanted = rank[obj[rows]] * n_groups + group[rows]
-            pose_row[rows] = order[np.searchsorted(keys, wanted, sorter=order)]
-        stacked = [poses[m].pose for m in meshes]
+        """Exact float64 distances and world normals from the hit triangles' planes, a hit on a moving
+        mesh moved to the world by the pose its ray was cast at (row pose_row (N,) of cos, sin, centre;
+        -1: static), in one compiled pass (the reference: _refine_numpy)."""
         dist, out_obj, out_tri, normal, cos_inc = refine_hits(
             o,
             d,
@@ -676,9 +730,9 @@ class SceneCaster:
             self._flat_v0,
             self._flat_normal,
             pose_row,
-            np.concatenate([p.cos for p in stacked]) if meshes else np.zeros(1),
-            np.concatenate([p.sin for p in stacked]) if meshes else np.zeros(1),
-            np.concatenate([p.centre for p in stacked]) if meshes else np.zeros((1, 3)),
+            cos,
+            sin,
+            centre,
         )
         return RayHits(dist, out_obj, out_tri, normal, cos_inc)
 

@@ -33,22 +33,6 @@ class DirectionBins:
         counts = np.bincount(bins, minlength=AZIMUTH_BINS)
         self.start = np.concatenate([[0], np.cumsum(counts)])
 
-    @staticmethod
-    def azimuth_windows(axes: Array, cos_half: Array, inside: Array) -> tuple[Array, Array]:
-        """First bucket (R,) and number of buckets (R,) that the cones of unit axes (R, 3) and cosines
-        (R,) can reach (AZIMUTH_BINS: every bucket; a cap holding a pole, or rays starting inside)."""
-        theta = np.arccos(np.clip(cos_half - 2 * COS_MARGIN, -1.0, 1.0)) + ANGLE_MARGIN_RAD
-        elevation = np.arcsin(np.clip(axes[:, 2], -1.0, 1.0))
-        polar = inside | (np.abs(elevation) + theta >= 0.5 * np.pi)
-        ratio = np.sin(theta) / np.maximum(np.cos(elevation), 1e-12)
-        half_width = np.arcsin(np.minimum(ratio, 1.0)) + ANGLE_MARGIN_RAD
-        centre = np.arctan2(axes[:, 1], axes[:, 0])
-        scale = AZIMUTH_BINS / (2.0 * np.pi)
-        lo = np.floor((centre - half_width + np.pi) * scale).astype(np.int64)
-        hi = np.floor((centre + half_width + np.pi) * scale).astype(np.int64)
-        span = np.where(polar, AZIMUTH_BINS, np.minimum(hi - lo + 1, AZIMUTH_BINS))
-        return np.where(polar, 0, lo % AZIMUTH_BINS), span
-
 
 def cone_test(d32: Array, rows: Array, axis: Array, cos_half: float) -> Array:
     """(M,) bool: directions d32[rows] within the cone (float32 dot product, the exhaustive test's rule)."""

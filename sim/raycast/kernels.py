@@ -53,90 +53,6 @@ SWEPT_PAD_M = 1e-6  # float64 rounding of the swept-sphere test, far below any m
 
 
 @numba.njit(cache=True, nogil=True)
-def swept_pairs(
-    o: Array,
-    d: Array,
-    od_by_bin: Array,
-    order: Array,
-    start: Array,
-    first_bin: Array,
-    bin_span: Array,
-    centre: Array,
-    swept: Array,
-    best: Array,
-    known_lo: Array,
-    known_hi: Array,
-    known_rows: Array,
-) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against numpy in the tests
-    """Candidate rays of R moving meshes at once, as CSR: offsets (R + 1,) and rows (in bucket order;
-    every ray's result is independent of the order it is cast in).
-
-    o, d: (N, 3) float64 rays; order / start: their azimuth buckets (sim.raycast.culling), od_by_bin
-    (N, 6) the rays' origins and directions in bucket order (read in sequence, not gathered; empty:
-    gathered ray by ray, where the buckets are scanned too little to pay for the copy). Mesh r takes
-    the rays of its bin_span[r] buckets from first_bin[r] (wrapping) that meet its swept bounding sphere
-    (centre (R, 3), radius swept (R,), padded by SWEPT_PAD_M) before their nearest hit so far best (N,),
-    each from its own origin: every ray that can meet the mesh at its own time, and few others. A mesh
-    whose candidates are known beforehand (the own body, `rays_meeting_boxes`: known_lo[r] >= 0) tests
-    only the rays known_rows[known_lo[r]:known_hi[r]] (ascending), not its buckets.
-    """
-    n, n_bins, meshes = len(o), len(start) - 1, len(first_bin)
-    sequential = len(od_by_bin) > 0
-    rows = np.empty(max(n, 1024), np.int64)  # grown by doubling: memory follows the pairs found
-    offsets = np.zeros(meshes + 1, np.int64)
-    k = 0
-    for r in range(meshes):
-        c0, c1, c2 = centre[r, 0], centre[r, 1], centre[r, 2]
-        rad = swept[r] + SWEPT_PAD_M
-        known = known_lo[r] >= 0
-        every = known or bin_span[r] >= n_bins  # every bucket: run over the rays in their own order
-        for step in range(1 if every else bin_span[r]):
-            b = first_bin[r] + step
-            b = b - n_bins if b >= n_bins else b
-            lo, hi = (0, n) if every else (start[b], start[b + 1])
-            if known:
-                lo, hi = known_lo[r], known_hi[r]
-            for j in range(lo, hi):
-                if every:
-                    i = known_rows[j] if known else j
-                    o0, o1, o2, d0, d1, d2 = o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2]
-                elif sequential:
-                    i = -1  # looked up once the ray passes the sphere test
-                    o0, o1, o2 = od_by_bin[j, 0], od_by_bin[j, 1], od_by_bin[j, 2]
-                    d0, d1, d2 = od_by_bin[j, 3], od_by_bin[j, 4], od_by_bin[j, 5]
-                else:
-                    i = order[j]
-                    o0, o1, o2, d0, d1, d2 = o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2]
-                w0, w1, w2 = c0 - o0, c1 - o1, c2 - o2
-                along = w0 * d0 + w1 * d1 + w2 * d2
-                if along < -rad or (w0 * w0 + w1 * w1 + w2 * w2) - along * along > rad * rad:
-                    continue
-                if i < 0:
-                    i = order[j]
-                if along - rad > best[i]:
-                    continue
-                if k == len(rows):
-                    grown = np.empty(2 * len(rows), np.int64)
-                    grown[:k] = rows[:k]
-                    rows = grown
-                rows[k] = i
-                k += 1
-        offsets[r + 1] = k
-    return offsets, rows[:k]
-
-
-@numba.njit(cache=True, nogil=True)
-def gather_rays(o: Array, d: Array, order: Array) -> Array:  # pragma: no cover - compiled; tested
-    """(M, 6) origins and directions of the rays order (M,) of o, d (N, 3), side by side (one pass)."""
-    out = np.empty((len(order), 6))
-    for j in range(len(order)):
-        i = order[j]
-        out[j, 0], out[j, 1], out[j, 2] = o[i, 0], o[i, 1], o[i, 2]
-        out[j, 3], out[j, 4], out[j, 5] = d[i, 0], d[i, 1], d[i, 2]
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
 def bounds3(p: Array) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against numpy
     """Per-axis minimum and maximum (3,) of points p (N, 3), N >= 1, in one pass (numpy's min / max over
     axis 0 of an (N, 3) array stride through it; min and max are exact, so the same values)."""
@@ -362,3 +278,177 @@ def refine_hits(
             normal[i, 0], normal[i, 1], normal[i, 2] = n0, n1, n2
         cos_inc[i] = min(abs(denom), 1.0)
     return dist, out_obj, out_tri, normal, cos_inc
+
+
+CHUNK_RAYS = 64
+"""Rays per chunk of the chunked culling (`ray_chunks`): a lidar's consecutive rays are one or two firing
+columns, so a chunk's directions lie in a narrow vertical band."""
+CHUNK_MARGIN_M = 1e-6  # float64 rounding of the chunk test, on top of the per-ray test's SWEPT_PAD_M
+CHUNK_GEOMETRY = 11  # columns of `ray_chunks`' geometry table
+
+
+@numba.njit(cache=True, nogil=True)
+def ray_chunks(
+    o: Array,
+    d: Array,
+    order: Array,
+    group: Array,
+    open_: Array,
+    best: Array,
+    slice_of_group: Array,
+    n_slices: int,
+) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against an exhaustive test
+    """Bounds of the rays o, d (N, 3), taken CHUNK_RAYS at a time in the order `order` (N,) (empty: row
+    order), for `chunk_pairs`' conservative test. Per chunk (C,): geometry (C, CHUNK_GEOMETRY): the
+    centre (3) and radius of a sphere holding its origins; the unit horizontal axis (2) of its directions
+    and the largest |d . n| over its directions of the axis' horizontal normal n (the half-width of the
+    vertical band of directions; 2: no band); the least d . axis (the band's back side is empty where it is
+    >= 0); the least and greatest d_z; the greatest nearest-hit-so-far `best` of its open rays (-inf: none
+    open). And its time slice (C,): slice_of_group of its rays' time groups `group` (N,) where all share
+    one, else n_slices (the whole cast's span)."""
+    n = len(order) if len(order) else len(o)
+    chunks = (n + CHUNK_RAYS - 1) // CHUNK_RAYS
+    geo = np.empty((chunks, CHUNK_GEOMETRY))
+    slices = np.empty(chunks, np.int64)
+    for c in range(chunks):
+        j0, j1 = c * CHUNK_RAYS, min(n, (c + 1) * CHUNK_RAYS)
+        lo0 = lo1 = lo2 = np.inf
+        hi0 = hi1 = hi2 = -np.inf
+        sx = sy = 0.0
+        z_lo, z_hi, far = np.inf, -np.inf, -np.inf
+        s0 = slice_of_group[group[order[j0] if len(order) else j0]]
+        for j in range(j0, j1):
+            i = order[j] if len(order) else j
+            lo0, hi0 = min(lo0, o[i, 0]), max(hi0, o[i, 0])
+            lo1, hi1 = min(lo1, o[i, 1]), max(hi1, o[i, 1])
+            lo2, hi2 = min(lo2, o[i, 2]), max(hi2, o[i, 2])
+            sx += d[i, 0]
+            sy += d[i, 1]
+            z_lo, z_hi = min(z_lo, d[i, 2]), max(z_hi, d[i, 2])
+            if open_[i] and best[i] > far:
+                far = best[i]
+            if slice_of_group[group[i]] != s0:
+                s0 = n_slices
+        c0, c1, c2 = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
+        h = np.hypot(sx, sy)
+        hx, hy = (sx / h, sy / h) if h > 1e-6 * (j1 - j0) else (1.0, 0.0)
+        radius_sq, band, back = 0.0, 0.0, 1.0
+        for j in range(j0, j1):
+            i = order[j] if len(order) else j
+            p0, p1, p2 = o[i, 0] - c0, o[i, 1] - c1, o[i, 2] - c2
+            radius_sq = max(radius_sq, p0 * p0 + p1 * p1 + p2 * p2)
+            band = max(band, abs(d[i, 1] * hx - d[i, 0] * hy))
+            back = min(back, d[i, 0] * hx + d[i, 1] * hy)
+        if h <= 1e-6 * (j1 - j0):
+            band, back = 2.0, -1.0  # no horizontal axis: no band
+        geo[c, 0], geo[c, 1], geo[c, 2], geo[c, 3] = c0, c1, c2, np.sqrt(radius_sq) * (1 + 1e-12)
+        geo[c, 4], geo[c, 5], geo[c, 6], geo[c, 7] = hx, hy, band, back
+        geo[c, 8], geo[c, 9], geo[c, 10] = z_lo, z_hi, far
+        slices[c] = s0
+    return geo, slices
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _chunk_may_meet(
+    geo: Array, c: int, s0: float, s1: float, s2: float, rad: float
+) -> bool:  # pragma: no cover
+    """Whether a ray of chunk c (`ray_chunks`) may pass the per-ray swept-sphere test against the sphere
+    (s0, s1, s2), radius rad (padded): with w = C - o and the closest point P = o + a d of the ray's line
+    to the centre C (|C - P| <= rad, -rad <= a <= best + rad), an origin o within r_o of the chunk's
+    centre o_c gives W = C - o_c = a d + (C - P) + (o - o_c), so |W| <= best + 2 rad + r_o, and along the
+    band's normal n, the axis h and z: |W . n| <= (|W| + r_o) band + rad + r_o, W . h >= -(2 rad + r_o)
+    (back side empty), W_z within [-rad, |W| + r_o] x [d_z min, d_z max] + [-(rad + r_o), rad + r_o]."""
+    w0, w1, w2 = s0 - geo[c, 0], s1 - geo[c, 1], s2 - geo[c, 2]
+    r_o = geo[c, 3]
+    dist = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    reach = rad + r_o + CHUNK_MARGIN_M + 1e-9 * dist
+    if dist > geo[c, 10] + rad + reach:
+        return False
+    hx, hy, band = geo[c, 4], geo[c, 5], geo[c, 6]
+    if abs(w1 * hx - w0 * hy) > (dist + r_o) * band + reach:
+        return False
+    if geo[c, 7] >= 0.0 and w0 * hx + w1 * hy < -(rad + reach):
+        return False
+    a_hi = dist + r_o
+    z_lo, z_hi = geo[c, 8], geo[c, 9]
+    lo = min(min(-rad * z_lo, -rad * z_hi), min(a_hi * z_lo, a_hi * z_hi))
+    hi = max(max(-rad * z_lo, -rad * z_hi), max(a_hi * z_lo, a_hi * z_hi))
+    return lo - reach <= w2 <= hi + reach
+
+
+@numba.njit(cache=True, nogil=True)
+def chunk_pairs(
+    o: Array,
+    d: Array,
+    order: Array,
+    geo: Array,
+    chunk_slice: Array,
+    open_: Array,
+    best: Array,
+    centre: Array,
+    swept: Array,
+    known_lo: Array,
+    known_hi: Array,
+    known_rows: Array,
+) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against an exhaustive test
+    """Candidate rays of R moving meshes at once, as CSR: offsets (R + 1,) and rows (in chunk order).
+
+    o, d: (N, 3) float64 rays in chunks of `order` (empty: row order) with geometry geo and time slices
+    chunk_slice (`ray_chunks`). Mesh r takes the open rays (open_ (N,) bool) that meet its bounding sphere
+    swept over their chunk's time slice s (centre[s, r] (S + 1, R, 3), radius swept[s, r] (S + 1, R); slice
+    S: the whole cast's span), padded by SWEPT_PAD_M, before their nearest hit so far best (N,), each from
+    its own origin; a chunk whose bounds cannot meet the sphere (`_chunk_may_meet`) is skipped whole. A mesh
+    whose candidates are known beforehand (the own body: known_lo[r] >= 0) tests only the rows
+    known_rows[known_lo[r]:known_hi[r]] against its sphere over the whole span.
+    """
+    n, meshes, chunks, whole = len(o), centre.shape[1], len(geo), centre.shape[0] - 1
+    rows = np.empty(max(n, 1024), np.int64)  # grown by doubling: memory follows the pairs found
+    offsets = np.zeros(meshes + 1, np.int64)
+    k = 0
+    for r in range(meshes):
+        known = known_lo[r] >= 0
+        for c in range(1 if known else chunks):
+            s = whole if known else chunk_slice[c]
+            c0, c1, c2 = centre[s, r, 0], centre[s, r, 1], centre[s, r, 2]
+            rad = swept[s, r] + SWEPT_PAD_M
+            if known:
+                lo, hi = known_lo[r], known_hi[r]
+            else:
+                if not _chunk_may_meet(geo, c, c0, c1, c2, rad):
+                    continue
+                lo, hi = c * CHUNK_RAYS, min(len(order) if len(order) else n, (c + 1) * CHUNK_RAYS)
+            for j in range(lo, hi):
+                i = known_rows[j] if known else (order[j] if len(order) else j)
+                if not open_[i]:
+                    continue
+                w0, w1, w2 = c0 - o[i, 0], c1 - o[i, 1], c2 - o[i, 2]
+                along = w0 * d[i, 0] + w1 * d[i, 1] + w2 * d[i, 2]
+                if along < -rad or (w0 * w0 + w1 * w1 + w2 * w2) - along * along > rad * rad:
+                    continue
+                if along - rad > best[i]:
+                    continue
+                if k == len(rows):
+                    grown = np.empty(2 * len(rows), np.int64)
+                    grown[:k] = rows[:k]
+                    rows = grown
+                rows[k] = i
+                k += 1
+        offsets[r + 1] = k
+    return offsets, rows[:k]
+
+
+@numba.njit(cache=True, nogil=True)
+def pack_open_rays(
+    o: Array, d: Array, open_: Array, shift: Array
+) -> tuple[Array, Array, Array]:  # pragma: no cover - compiled; checked against numpy in the tests
+    """The open rays (open_ (N,) bool) in one pass: their rows (K,), float32 origins o - shift (K, 3) (the
+    difference in float64, then rounded, as numpy's (o - shift).astype(float32)) and directions (K, 3)."""
+    rows = np.flatnonzero(open_)
+    o32 = np.empty((len(rows), 3), np.float32)
+    d32 = np.empty((len(rows), 3), np.float32)
+    for k in range(len(rows)):
+        i = rows[k]
+        for a in range(3):
+            o32[k, a] = o[i, a] - shift[a]
+            d32[k, a] = d[i, a]
+    return rows, o32, d32

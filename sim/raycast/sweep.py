@@ -54,19 +54,26 @@ class CruisingMotions:
 
     def swept(self, t_lo: float, t_hi: float) -> tuple[Array, Array]:
         """Centres (K, 3) at mid-time and radii (K,) of the spheres swept over [t_lo, t_hi]."""
-        t, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
+        centres, radii = self.swept_spans(np.array([t_lo]), np.array([t_hi]))
+        return centres[0], radii[0]
+
+    def swept_spans(self, t_lo: Array, t_hi: Array) -> tuple[Array, Array]:
+        """Centres (S, K, 3) at mid-time and radii (S, K) of the spheres swept over the S spans
+        [t_lo[s], t_hi[s]]."""
+        t, half = (0.5 * (t_lo + t_hi))[:, None], (0.5 * (t_hi - t_lo))[:, None]
         x = 0.5 * self.yaw_rate * t
         i0 = t * np.exp(1j * x) * np.sinc(x / np.pi)
         xy = self.v_xy * i0
         psi = self.yaw + self.yaw_rate * t
         c, s = np.cos(psi), np.sin(psi)
         b = self.body_centre
-        centres = np.column_stack(
+        centres = np.stack(
             [
                 self.p0[:, 0] + xy.real + (c * b[:, 0] - s * b[:, 1]),
                 self.p0[:, 1] + xy.imag + (s * b[:, 0] + c * b[:, 1]),
                 self.p0[:, 2] + self.v_z * t + b[:, 2],
-            ]
+            ],
+            axis=-1,
         )
         return centres, self.radius + self.growth * half
 
