@@ -45,8 +45,10 @@ from sim.raycast.kernels import (
     near_pairs,
     pack_open_rays,
     ray_chunks,
+    ray_faults,
     rays_meeting_boxes,
     refine_hits,
+    take_hits,
 )
 from sim.raycast.sweep import CruisingMotions, is_cruising
 from sim.scene import Scene
@@ -134,14 +136,16 @@ class _Triangles:
 
 def _check_rays(origins_m: Array, directions: Array, times_s: Array, max_range_m: Array) -> None:
     n = len(origins_m)
-    for name, a, shape in [("origins_m", origins_m, (n, 3)), ("directions", directions, (n, 3))]:
-        if a.shape != shape:
+    for name, a in [("origins_m", origins_m), ("directions", directions)]:
+        if a.shape != (n, 3):
             raise InputError(f"ray {name}: shape {a.shape}, expected (N, 3)")
-        if not np.isfinite(a).all():
-            raise InputError(f"ray {name}: holds NaN or infinite values")
     if times_s.shape != (n,) or max_range_m.shape != (n,):
         raise InputError(f"ray times / max ranges must have shape ({n},)")
-    if n and np.abs(np.einsum("ij,ij->i", directions, directions) - 1.0).max() > 1e-6:
+    o_finite, d_finite, unit_error = ray_faults(origins_m, directions)
+    for name, finite in [("origins_m", o_finite), ("directions", d_finite)]:
+        if not finite:
+            raise InputError(f"ray {name}: holds NaN or infinite values")
+    if n and unit_error > 1e-6:
         raise InputError("ray directions must be unit vectors")
 
 
@@ -462,9 +466,7 @@ class SceneCaster:
             rows, o32, d32 = pack_open_rays(o, d, cast.open_, self._offset)
             if len(rows):
                 geom, prim, tt = self._static.first_hit(o32, d32, best[rows])
-                h = geom >= 0
-                hit = rows[h]
-                obj[hit], tri[hit], best[hit] = self._static_index[geom[h]], prim[h], tt[h]
+                take_hits(rows, geom, prim, tt, self._static_index, obj, tri, best)
         if self._actor_slots:
             self._cast_moving_fast(self._actor_slots, cast, {})
         cos, sin, centre = cast.pose_table()

@@ -11,6 +11,7 @@ from embreex.mesh_construction import TriangleMesh
 from embreex.rtcore_scene import EmbreeScene
 
 from sim.raycast.base import SceneCaster
+from sim.raycast.kernels import far_limits
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -18,6 +19,10 @@ Array = np.ndarray
 THREADS = 2
 MIN_RAYS_PER_THREAD = 20_000  # below this, a second thread costs more than it saves
 _POOL = ThreadPoolExecutor(max_workers=THREADS)
+
+
+def _joined(arrays: list[Array]) -> Array:
+    return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
 
 
 class EmbreeIntersector:
@@ -35,18 +40,16 @@ class EmbreeIntersector:
         o = np.ascontiguousarray(origins, dtype=np.float32)
         d = np.ascontiguousarray(directions, dtype=np.float32)
         # embree reports hits up to tfar; allow for float32 rounding and let the float64 refinement decide
-        far = np.ascontiguousarray(np.minimum(tfar * (1 + 1e-6) + 1e-4, 3.0e38), dtype=np.float32)
+        far = far_limits(np.ascontiguousarray(tfar, dtype=np.float64))
         n = len(o)
         if n < 2 * MIN_RAYS_PER_THREAD:  # one call, nothing to join
-            one = self._run(o, d, far)
-            return one["geomID"].astype(np.int32), one["primID"].astype(np.int32), one["tfar"].astype(float)
-        cuts = np.linspace(0, n, THREADS + 1).astype(int)
-        futures = [_POOL.submit(self._run, o[a:b], d[a:b], far[a:b]) for a, b in itertools.pairwise(cuts)]
-        parts = [f.result() for f in futures]
-        geom = np.concatenate([p["geomID"] for p in parts]).astype(np.int32)
-        prim = np.concatenate([p["primID"] for p in parts]).astype(np.int32)
-        t = np.concatenate([p["tfar"] for p in parts]).astype(np.float64)
-        return geom, prim, t
+            parts = [self._run(o, d, far)]
+        else:
+            cuts = np.linspace(0, n, THREADS + 1).astype(int)
+            futures = [_POOL.submit(self._run, o[a:b], d[a:b], far[a:b]) for a, b in itertools.pairwise(cuts)]
+            parts = [f.result() for f in futures]
+        geom, prim, t = (_joined([p[key] for p in parts]) for key in ("geomID", "primID", "tfar"))
+        return geom.astype(np.int32, copy=False), prim.astype(np.int32, copy=False), t.astype(np.float64)
 
 
 class EmbreeCaster(SceneCaster):

@@ -225,6 +225,16 @@ def near_pairs(
     return near_offsets, near[:k], along_out[:k], body_o[:k], body_d[:k]
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _miss(
+    i: int, dist: Array, obj: Array, tri: Array, normal: Array, cos_inc: Array
+) -> None:  # pragma: no cover - compiled
+    """Row i of RayHits' fields as a miss: distance inf, object and triangle -1, normal and cosine 0."""
+    dist[i], obj[i], tri[i] = np.inf, -1, -1
+    normal[i, 0], normal[i, 1], normal[i, 2] = 0.0, 0.0, 0.0
+    cos_inc[i] = 0.0
+
+
 @numba.njit(cache=True, nogil=True)
 def refine_hits(
     o: Array,
@@ -247,14 +257,15 @@ def refine_hits(
     (-1: static), intersected with the ray. Returns distance, object, triangle, normal facing the ray,
     cos of incidence (RayHits' fields)."""
     n = len(o)
-    dist = np.full(n, np.inf)
-    out_obj = np.full(n, -1, np.int32)
-    out_tri = np.full(n, -1, np.int32)
-    normal = np.zeros((n, 3))
-    cos_inc = np.zeros(n)
+    dist = np.empty(n)  # every element written below: a miss in _miss
+    out_obj = np.empty(n, np.int32)
+    out_tri = np.empty(n, np.int32)
+    normal = np.empty((n, 3))
+    cos_inc = np.empty(n)
     for i in range(n):
         ob = obj[i]
         if ob < 0:
+            _miss(i, dist, out_obj, out_tri, normal, cos_inc)
             continue
         f = flat_offset[ob] + tri[i]
         v0, v1, v2 = flat_v0[f, 0], flat_v0[f, 1], flat_v0[f, 2]
@@ -270,6 +281,7 @@ def refine_hits(
         else:
             exact = _dot3(v0 - o[i, 0], v1 - o[i, 1], v2 - o[i, 2], n0, n1, n2) / denom
         if not (exact > 0 and exact <= tmax[i]):  # a float32 hit on the range limit can land just beyond
+            _miss(i, dist, out_obj, out_tri, normal, cos_inc)
             continue
         dist[i], out_obj[i], out_tri[i] = exact, ob, tri[i]
         if denom > 0:  # face the ray
@@ -452,3 +464,47 @@ def pack_open_rays(
             o32[k, a] = o[i, a] - shift[a]
             d32[k, a] = d[i, a]
     return rows, o32, d32
+
+
+@numba.njit(cache=True, nogil=True)
+def ray_faults(o: Array, d: Array) -> tuple[bool, bool, float]:  # pragma: no cover - compiled; tested
+    """In one pass over rays o, d (N, 3): whether every origin and every direction is finite, and the
+    largest |d . d - 1| (the caster's input checks; the dot product in einsum's order)."""
+    o_finite, d_finite, err = True, True, 0.0
+    for i in range(len(o)):
+        for a in range(3):
+            o_finite &= np.isfinite(o[i, a])
+            d_finite &= np.isfinite(d[i, a])
+        e = abs(_dot3(d[i, 0], d[i, 1], d[i, 2], d[i, 0], d[i, 1], d[i, 2]) - 1.0)
+        if e > err or e != e:
+            err = e if e == e else np.inf
+    return o_finite, d_finite, err
+
+
+@numba.njit(cache=True, nogil=True)
+def far_limits(tfar: Array) -> Array:  # pragma: no cover - compiled; checked against numpy in the tests
+    """The backends' float32 far limits (N,) of float64 limits tfar (N,): tfar (1 + 1e-6) + 1e-4 (float32
+    rounding at the range limit; the float64 refinement decides), at most 3e38, rounded to float32."""
+    out = np.empty(len(tfar), np.float32)
+    for i in range(len(tfar)):
+        out[i] = min(tfar[i] * (1 + 1e-6) + 1e-4, 3.0e38)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def take_hits(
+    rows: Array,
+    geom: Array,
+    prim: Array,
+    t: Array,
+    object_of_geometry: Array,
+    obj: Array,
+    tri: Array,
+    best: Array,
+) -> None:  # pragma: no cover - compiled; the caster's equality tests cover it
+    """Write a backend's hits on rays rows (K,) (geometry geom (K,), -1: miss; triangle prim, distance t)
+    into the cast's obj / tri / best (N,), the geometry mapped to its object by object_of_geometry."""
+    for k in range(len(rows)):
+        if geom[k] >= 0:
+            i = rows[k]
+            obj[i], tri[i], best[i] = object_of_geometry[geom[k]], prim[k], t[k]
