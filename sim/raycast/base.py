@@ -607,19 +607,19 @@ class SceneCaster:
                 known_hi[row] = known_lo[row] + len(known[k])
         order = np.zeros(0, np.int64)
         if np.all(known_lo >= 0):
-            geo, chunk_slice = np.zeros((0, CHUNK_GEOMETRY)), np.zeros(0, np.int64)
+            none = np.zeros((0, CHUNK_GEOMETRY)), np.zeros(0, np.int64)
+            chunks = none + none
         else:
             args = (cast.group, cast.open_, cast.best, cast.slice_of_group, n_slices)
-            geo, chunk_slice = ray_chunks(cast.o, cast.d, order, *args)
-            if len(cast.o) * len(slots) > INCOHERENT_PAIRS and np.mean(geo[:, 6]) > INCOHERENT_BAND:
+            chunks = ray_chunks(cast.o, cast.d, order, *args)
+            if len(cast.o) * len(slots) > INCOHERENT_PAIRS and np.mean(chunks[0][:, 6]) > INCOHERENT_BAND:
                 order = DirectionBins(cast.d).order  # rays in no useful order: chunk them by azimuth
-                geo, chunk_slice = ray_chunks(cast.o, cast.d, order, *args)
+                chunks = ray_chunks(cast.o, cast.d, order, *args)
         offsets, rows = chunk_pairs(
             cast.o,
             cast.d,
             order,
-            geo,
-            chunk_slice,
+            chunks,
             cast.open_,
             cast.best,
             centres,

@@ -295,8 +295,61 @@ def refine_hits(
 CHUNK_RAYS = 64
 """Rays per chunk of the chunked culling (`ray_chunks`): a lidar's consecutive rays are one or two firing
 columns, so a chunk's directions lie in a narrow vertical band."""
+SUPER_CHUNKS = 16  # chunks per super-chunk, tested first: a mesh far from a super-chunk skips 16 tests
 CHUNK_MARGIN_M = 1e-6  # float64 rounding of the chunk test, on top of the per-ray test's SWEPT_PAD_M
 CHUNK_GEOMETRY = 11  # columns of `ray_chunks`' geometry table
+
+
+@numba.njit(cache=True, nogil=True)
+def _bound_rays(
+    o: Array,
+    d: Array,
+    order: Array,
+    group: Array,
+    open_: Array,
+    best: Array,
+    slice_of_group: Array,
+    n_slices: int,
+    j0: int,
+    j1: int,
+    geo: Array,
+) -> int:  # pragma: no cover - compiled
+    """Write the bounds of rays j0..j1 of `order` (empty: row order) into geo (CHUNK_GEOMETRY,) (see
+    `ray_chunks`); returns their time slice."""
+    lo0 = lo1 = lo2 = np.inf
+    hi0 = hi1 = hi2 = -np.inf
+    sx = sy = 0.0
+    z_lo, z_hi, far = np.inf, -np.inf, -np.inf
+    s0 = slice_of_group[group[order[j0] if len(order) else j0]]
+    for j in range(j0, j1):
+        i = order[j] if len(order) else j
+        lo0, hi0 = min(lo0, o[i, 0]), max(hi0, o[i, 0])
+        lo1, hi1 = min(lo1, o[i, 1]), max(hi1, o[i, 1])
+        lo2, hi2 = min(lo2, o[i, 2]), max(hi2, o[i, 2])
+        sx += d[i, 0]
+        sy += d[i, 1]
+        z_lo, z_hi = min(z_lo, d[i, 2]), max(z_hi, d[i, 2])
+        if open_[i] and best[i] > far:
+            far = best[i]
+        if slice_of_group[group[i]] != s0:
+            s0 = n_slices
+    c0, c1, c2 = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
+    h = np.hypot(sx, sy)
+    axis = h > 1e-6 * (j1 - j0)
+    hx, hy = (sx / h, sy / h) if axis else (1.0, 0.0)
+    radius_sq, band, back = 0.0, 0.0, 1.0
+    for j in range(j0, j1):
+        i = order[j] if len(order) else j
+        p0, p1, p2 = o[i, 0] - c0, o[i, 1] - c1, o[i, 2] - c2
+        radius_sq = max(radius_sq, p0 * p0 + p1 * p1 + p2 * p2)
+        band = max(band, abs(d[i, 1] * hx - d[i, 0] * hy))
+        back = min(back, d[i, 0] * hx + d[i, 1] * hy)
+    if not axis:
+        band, back = 2.0, -1.0  # no horizontal axis: no band
+    geo[0], geo[1], geo[2], geo[3] = c0, c1, c2, np.sqrt(radius_sq) * (1 + 1e-12)
+    geo[4], geo[5], geo[6], geo[7] = hx, hy, band, back
+    geo[8], geo[9], geo[10] = z_lo, z_hi, far
+    return s0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -309,55 +362,29 @@ def ray_chunks(
     best: Array,
     slice_of_group: Array,
     n_slices: int,
-) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against an exhaustive test
+) -> tuple[Array, Array, Array, Array]:  # pragma: no cover - compiled; checked against an exhaustive test
     """Bounds of the rays o, d (N, 3), taken CHUNK_RAYS at a time in the order `order` (N,) (empty: row
-    order), for `chunk_pairs`' conservative test. Per chunk (C,): geometry (C, CHUNK_GEOMETRY): the
-    centre (3) and radius of a sphere holding its origins; the unit horizontal axis (2) of its directions
-    and the largest |d . n| over its directions of the axis' horizontal normal n (the half-width of the
-    vertical band of directions; 2: no band); the least d . axis (the band's back side is empty where it is
-    >= 0); the least and greatest d_z; the greatest nearest-hit-so-far `best` of its open rays (-inf: none
-    open). And its time slice (C,): slice_of_group of its rays' time groups `group` (N,) where all share
-    one, else n_slices (the whole cast's span)."""
+    order), and of every SUPER_CHUNKS chunks together, for `chunk_pairs`' conservative test. Per chunk
+    (C,) and super-chunk (C / SUPER_CHUNKS,): geometry (CHUNK_GEOMETRY,): the centre (3) and radius of a
+    sphere holding its origins; the unit horizontal axis (2) of its directions and the largest |d . n| over
+    its directions of the axis' horizontal normal n (the half-width of the vertical band of directions; 2:
+    no band); the least d . axis (the band's back side is empty where it is >= 0); the least and greatest
+    d_z; the greatest nearest-hit-so-far `best` of its open rays (-inf: none open). And its time slice:
+    slice_of_group of its rays' time groups `group` (N,) where all share one, else n_slices (the whole
+    cast's span). Returns chunk geometry (C, CHUNK_GEOMETRY), chunk slices (C,), and the same of the
+    super-chunks."""
     n = len(order) if len(order) else len(o)
     chunks = (n + CHUNK_RAYS - 1) // CHUNK_RAYS
-    geo = np.empty((chunks, CHUNK_GEOMETRY))
-    slices = np.empty(chunks, np.int64)
-    for c in range(chunks):
-        j0, j1 = c * CHUNK_RAYS, min(n, (c + 1) * CHUNK_RAYS)
-        lo0 = lo1 = lo2 = np.inf
-        hi0 = hi1 = hi2 = -np.inf
-        sx = sy = 0.0
-        z_lo, z_hi, far = np.inf, -np.inf, -np.inf
-        s0 = slice_of_group[group[order[j0] if len(order) else j0]]
-        for j in range(j0, j1):
-            i = order[j] if len(order) else j
-            lo0, hi0 = min(lo0, o[i, 0]), max(hi0, o[i, 0])
-            lo1, hi1 = min(lo1, o[i, 1]), max(hi1, o[i, 1])
-            lo2, hi2 = min(lo2, o[i, 2]), max(hi2, o[i, 2])
-            sx += d[i, 0]
-            sy += d[i, 1]
-            z_lo, z_hi = min(z_lo, d[i, 2]), max(z_hi, d[i, 2])
-            if open_[i] and best[i] > far:
-                far = best[i]
-            if slice_of_group[group[i]] != s0:
-                s0 = n_slices
-        c0, c1, c2 = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
-        h = np.hypot(sx, sy)
-        hx, hy = (sx / h, sy / h) if h > 1e-6 * (j1 - j0) else (1.0, 0.0)
-        radius_sq, band, back = 0.0, 0.0, 1.0
-        for j in range(j0, j1):
-            i = order[j] if len(order) else j
-            p0, p1, p2 = o[i, 0] - c0, o[i, 1] - c1, o[i, 2] - c2
-            radius_sq = max(radius_sq, p0 * p0 + p1 * p1 + p2 * p2)
-            band = max(band, abs(d[i, 1] * hx - d[i, 0] * hy))
-            back = min(back, d[i, 0] * hx + d[i, 1] * hy)
-        if h <= 1e-6 * (j1 - j0):
-            band, back = 2.0, -1.0  # no horizontal axis: no band
-        geo[c, 0], geo[c, 1], geo[c, 2], geo[c, 3] = c0, c1, c2, np.sqrt(radius_sq) * (1 + 1e-12)
-        geo[c, 4], geo[c, 5], geo[c, 6], geo[c, 7] = hx, hy, band, back
-        geo[c, 8], geo[c, 9], geo[c, 10] = z_lo, z_hi, far
-        slices[c] = s0
-    return geo, slices
+    supers = (chunks + SUPER_CHUNKS - 1) // SUPER_CHUNKS
+    geo, slices = np.empty((chunks, CHUNK_GEOMETRY)), np.empty(chunks, np.int64)
+    super_geo, super_slices = np.empty((supers, CHUNK_GEOMETRY)), np.empty(supers, np.int64)
+    args = (o, d, order, group, open_, best, slice_of_group, n_slices)
+    for sc in range(supers):
+        j0 = sc * SUPER_CHUNKS * CHUNK_RAYS
+        super_slices[sc] = _bound_rays(*args, j0, min(n, j0 + SUPER_CHUNKS * CHUNK_RAYS), super_geo[sc])
+        for c in range(sc * SUPER_CHUNKS, min(chunks, (sc + 1) * SUPER_CHUNKS)):  # their rays are in cache
+            slices[c] = _bound_rays(*args, c * CHUNK_RAYS, min(n, (c + 1) * CHUNK_RAYS), geo[c])
+    return geo, slices, super_geo, super_slices
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -393,8 +420,7 @@ def chunk_pairs(
     o: Array,
     d: Array,
     order: Array,
-    geo: Array,
-    chunk_slice: Array,
+    chunks: tuple[Array, Array, Array, Array],
     open_: Array,
     best: Array,
     centre: Array,
@@ -405,46 +431,64 @@ def chunk_pairs(
 ) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against an exhaustive test
     """Candidate rays of R moving meshes at once, as CSR: offsets (R + 1,) and rows (in chunk order).
 
-    o, d: (N, 3) float64 rays in chunks of `order` (empty: row order) with geometry geo and time slices
-    chunk_slice (`ray_chunks`). Mesh r takes the open rays (open_ (N,) bool) that meet its bounding sphere
-    swept over their chunk's time slice s (centre[s, r] (S + 1, R, 3), radius swept[s, r] (S + 1, R); slice
-    S: the whole cast's span), padded by SWEPT_PAD_M, before their nearest hit so far best (N,), each from
-    its own origin; a chunk whose bounds cannot meet the sphere (`_chunk_may_meet`) is skipped whole. A mesh
-    whose candidates are known beforehand (the own body: known_lo[r] >= 0) tests only the rows
-    known_rows[known_lo[r]:known_hi[r]] against its sphere over the whole span.
+    o, d: (N, 3) float64 rays in chunks of `order` (empty: row order) with bounds `chunks` (`ray_chunks`).
+    Mesh r takes the open rays (open_ (N,) bool) that meet its bounding sphere swept over their chunk's
+    time slice s (centre[s, r] (S + 1, R, 3), radius swept[s, r] (S + 1, R); slice S: the whole cast's
+    span, which holds every slice's), padded by SWEPT_PAD_M, before their nearest hit so far best (N,),
+    each from its own origin; a super-chunk or chunk whose bounds cannot meet the sphere
+    (`_chunk_may_meet`) is skipped whole. A mesh whose candidates are known beforehand (the own body:
+    known_lo[r] >= 0) tests only the rows known_rows[known_lo[r]:known_hi[r]] against its sphere over the
+    whole span.
     """
-    n, meshes, chunks, whole = len(o), centre.shape[1], len(geo), centre.shape[0] - 1
+    geo, chunk_slice, super_geo, super_slice = chunks
+    n, meshes, whole = len(o), centre.shape[1], centre.shape[0] - 1
+    n_rays = len(order) if len(order) else n
     rows = np.empty(max(n, 1024), np.int64)  # grown by doubling: memory follows the pairs found
     offsets = np.zeros(meshes + 1, np.int64)
     k = 0
     for r in range(meshes):
         known = known_lo[r] >= 0
-        for c in range(1 if known else chunks):
-            s = whole if known else chunk_slice[c]
-            c0, c1, c2 = centre[s, r, 0], centre[s, r, 1], centre[s, r, 2]
-            rad = swept[s, r] + SWEPT_PAD_M
-            if known:
-                lo, hi = known_lo[r], known_hi[r]
-            else:
-                if not _chunk_may_meet(geo, c, c0, c1, c2, rad):
+        for sc in range(1 if known else len(super_geo)):
+            if not known:
+                s = super_slice[sc]
+                if not _chunk_may_meet(
+                    super_geo,
+                    sc,
+                    centre[s, r, 0],
+                    centre[s, r, 1],
+                    centre[s, r, 2],
+                    swept[s, r] + SWEPT_PAD_M,
+                ):
                     continue
-                lo, hi = c * CHUNK_RAYS, min(len(order) if len(order) else n, (c + 1) * CHUNK_RAYS)
-            for j in range(lo, hi):
-                i = known_rows[j] if known else (order[j] if len(order) else j)
-                if not open_[i]:
-                    continue
-                w0, w1, w2 = c0 - o[i, 0], c1 - o[i, 1], c2 - o[i, 2]
-                along = w0 * d[i, 0] + w1 * d[i, 1] + w2 * d[i, 2]
-                if along < -rad or (w0 * w0 + w1 * w1 + w2 * w2) - along * along > rad * rad:
-                    continue
-                if along - rad > best[i]:
-                    continue
-                if k == len(rows):
-                    grown = np.empty(2 * len(rows), np.int64)
-                    grown[:k] = rows[:k]
-                    rows = grown
-                rows[k] = i
-                k += 1
+            for c in range(1 if known else SUPER_CHUNKS):
+                c = c + sc * SUPER_CHUNKS
+                if not known and c >= len(geo):
+                    break
+                s = whole if known else chunk_slice[c]
+                c0, c1, c2 = centre[s, r, 0], centre[s, r, 1], centre[s, r, 2]
+                rad = swept[s, r] + SWEPT_PAD_M
+                if known:
+                    lo, hi = known_lo[r], known_hi[r]
+                else:
+                    if not _chunk_may_meet(geo, c, c0, c1, c2, rad):
+                        continue
+                    lo, hi = c * CHUNK_RAYS, min(n_rays, (c + 1) * CHUNK_RAYS)
+                for j in range(lo, hi):
+                    i = known_rows[j] if known else (order[j] if len(order) else j)
+                    if not open_[i]:
+                        continue
+                    w0, w1, w2 = c0 - o[i, 0], c1 - o[i, 1], c2 - o[i, 2]
+                    along = w0 * d[i, 0] + w1 * d[i, 1] + w2 * d[i, 2]
+                    if along < -rad or (w0 * w0 + w1 * w1 + w2 * w2) - along * along > rad * rad:
+                        continue
+                    if along - rad > best[i]:
+                        continue
+                    if k == len(rows):
+                        grown = np.empty(2 * len(rows), np.int64)
+                        grown[:k] = rows[:k]
+                        rows = grown
+                    rows[k] = i
+                    k += 1
         offsets[r + 1] = k
     return offsets, rows[:k]
 
