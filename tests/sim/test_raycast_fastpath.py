@@ -1,6 +1,7 @@
-"""The caster's fast mode (azimuth buckets, compiled kernels over every moving mesh at once, compiled
+"""The caster's fast mode (chunked culling, compiled kernels over every moving mesh at once, compiled
 refinement) equals its reference mode bit for bit (the mesh-by-mesh numpy caster with the cone tested on
-every ray), kernel by kernel, on library scenarios' hits, points and truth, and in the scene file."""
+every ray), kernel by kernel, on library scenarios' hits, points and truth, and in the scene file (the
+chunk kernels and more scenes: tests/sim/test_raycast_chunks.py)."""
 
 import dataclasses
 
@@ -11,17 +12,13 @@ from scenarios.build import build
 from scenarios.spec import load_scenario
 from sim.lidar import sweep_rays
 from sim.motion import PosesAt, RigidMotion
-from sim.raycast.base import _scanned
-from sim.raycast.culling import DirectionBins
 from sim.raycast.embree import EmbreeCaster
 from sim.raycast.kernels import (
     BOX_PAD_M,
     _meets_box,
     distinct_groups,
-    gather_rays,
     near_in_body_numpy,
     near_pairs,
-    swept_pairs,
 )
 from sim.simulate import Simulator
 
@@ -29,78 +26,6 @@ from sim.simulate import Simulator
 def unit_rows(rng, n):
     d = rng.normal(size=(n, 3))
     return d / np.linalg.norm(d, axis=1, keepdims=True)
-
-
-def test_bucketed_swept_sphere_candidates_are_every_ray_meeting_the_sphere():
-    """swept_pairs against an independent float64 ray-sphere test over every ray (each from its own
-    origin, before its far limit): the same rows, for spheres in every direction (poles included) and
-    from 0.5 m to 40 m across, at 5-200 m."""
-    rng = np.random.default_rng(3)
-    n = 40_000
-    o = rng.normal(size=(n, 3)) * [3.0, 1.0, 1.0] + [2.0, 0.0, 2.0]  # a truck's sensor spread
-    d = unit_rows(rng, n)
-    d[:10] = [0.0, 0.0, 1.0]  # straight up: azimuth undefined
-    best = rng.uniform(1.0, 300.0, n)
-    directions = np.array([*unit_rows(rng, 40).tolist(), [0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
-    distance = rng.uniform(5.0, 200.0, len(directions))
-    centres = o.mean(0) + directions * distance[:, None]
-    radii = rng.uniform(0.25, 20.0, len(directions))
-    lo, hi = o.min(0), o.max(0)
-    spread = 0.5 * np.linalg.norm(hi - lo)
-    axes = centres - 0.5 * (lo + hi)
-    dist = np.linalg.norm(axes, axis=1)
-    bound = radii + spread
-    inside = dist <= bound
-    cos_half = np.sqrt(1.0 - np.minimum(bound / np.where(inside, 1.0, dist), 1.0) ** 2)
-    bins = DirectionBins(d.astype(np.float32))
-    first, span = bins.azimuth_windows(axes / dist[:, None], cos_half, inside)
-    by_bin = gather_rays(o, d, bins.order)
-    np.testing.assert_array_equal(by_bin, np.concatenate([o[bins.order], d[bins.order]], axis=1))
-    none = np.full(len(centres), -1, np.int64)
-    offsets, rows = swept_pairs(
-        o, d, by_bin, bins.order, bins.start, first, span, centres, radii, best, none, none, none[:0]
-    )
-    for r in range(len(centres)):
-        w = centres[r] - o
-        along = np.sum(w * d, axis=1)
-        meets = (np.sum(w * w, axis=1) - along**2 <= radii[r] ** 2) & (along >= -radii[r])
-        expected = np.flatnonzero(meets & (along - radii[r] <= best))
-        np.testing.assert_array_equal(np.sort(rows[offsets[r] : offsets[r + 1]]), expected)
-    assert 0 < len(rows) < len(centres) * n / 4
-    # gathered ray by ray instead of read in bucket order: the same rows in the same order
-    gathered = swept_pairs(
-        o,
-        d,
-        np.zeros((0, 6)),
-        bins.order,
-        bins.start,
-        first,
-        span,
-        centres,
-        radii,
-        best,
-        none,
-        none,
-        none[:0],
-    )
-    np.testing.assert_array_equal(gathered[0], offsets)
-    np.testing.assert_array_equal(gathered[1], rows)
-    counts = np.diff(bins.start)
-    read = sum(
-        int(counts[(f + np.arange(min(s, 720))) % 720].sum()) for f, s in zip(first, span, strict=True)
-    )
-    assert _scanned(bins.start, first, span) == read
-    # known candidates (the own body's): only those rows are tested, in their order
-    known = np.sort(rng.choice(n, n // 3, replace=False))
-    lo, hi = np.full(len(centres), -1, np.int64), np.full(len(centres), -1, np.int64)
-    lo[::2], hi[::2] = 0, len(known)
-    offsets_k, rows_k = swept_pairs(
-        o, d, by_bin, bins.order, bins.start, first, span, centres, radii, best, lo, hi, known
-    )
-    for r in range(len(centres)):
-        mine = rows[offsets[r] : offsets[r + 1]]
-        expected = known[np.isin(known, mine)] if r % 2 == 0 else mine
-        np.testing.assert_array_equal(rows_k[offsets_k[r] : offsets_k[r + 1]], expected)
 
 
 def test_compiled_sphere_test_and_body_transform_equal_numpy_bit_for_bit():
