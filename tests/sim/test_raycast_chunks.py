@@ -221,8 +221,13 @@ def test_fast_caster_equals_the_reference_with_many_actors():
 
 def test_shuffled_rays_take_the_azimuth_chunks_and_hit_the_same(monkeypatch):
     """A rig cast in random order (chunks by azimuth, not by row) hits what the ordered cast hits."""
-    binned = []
-    monkeypatch.setattr(base, "DirectionBins", lambda d: binned.append(len(d)) or DirectionBins(d))
+    binned: list[int] = []
+
+    def counted(d):
+        binned.append(len(d))
+        return DirectionBins(d)
+
+    monkeypatch.setattr(base, "DirectionBins", counted)
     built = build(load_scenario("highway_convoy"))
     sim = Simulator(many_cars(built.scene, 30), built.rig, 0, built.config)
     rays = [sweep_rays(m, sim.scene.ego, sim.frame_time_s(1), built.config.timing) for m in built.rig.lidars]
