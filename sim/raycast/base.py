@@ -10,10 +10,19 @@ A backend only supplies a `MeshIntersector`: first hits of rays against a fixed 
 - rays are culled per actor against the actor's bounding sphere swept over the rays' time span
   (conservative), then against the sphere (fast mode: and the body box) where the actor is at each ray's
   own time, so the per-actor work is proportional to the rays that can hit it. The fast mode does this
-  for every actor at once in compiled kernels (sim.raycast.kernels; rays bucketed by azimuth,
-  sim.raycast.culling), evaluates each actor's pose once per distinct firing time of its candidates, and
-  then makes one backend call per actor; the reference mode does it actor by actor in numpy. Each ray's
-  hit does not depend on which other rays are cast with it, so both give the same hits bit for bit;
+  for every actor at once in compiled kernels (sim.raycast.kernels): consecutive rays in chunks of 64 (a
+  lidar's one or two firing columns: a narrow vertical band of directions from nearby origins, bounded
+  once per cast), a chunk tested whole against the sphere swept over its ~6 ms time slice, then its rays
+  one by one; it evaluates each actor's pose once per distinct firing time of its candidates, and then
+  makes one backend call per actor; the reference mode does it actor by actor in numpy, the cone from
+  all origins tested on every ray (sim.raycast.culling). Each ray's hit does not depend on which other
+  rays are cast with it, so both give the same hits bit for bit;
+- the opt-in "instanced" mode casts every actor in one backend call instead: each actor's body-frame copy
+  sits at its own offset in one scene, and each (ray, actor) pair becomes a ray in that body frame started
+  where it enters the actor's sphere, shifted by the offset and stopped at the sphere's exit. Its float32
+  origins differ from the per-actor casts', so at a shared edge or a silhouette the backend may pick the
+  neighbouring triangle or miss: on the library scenes and 200 cars, 0-1.3 in 10^4 actor-hit rays get
+  another triangle (the same distance to 1e-14 m: coplanar neighbours), 4 in 10^5 another object;
 - the ego's own body (objects flagged `ego_body`) is cast first, like an actor; only the rays it does not
   stop go on to the world, so the own body occludes its sensors and blocked rays cost nothing more. Every
   ray starts inside its swept sphere, so without more knowledge every ray is its candidate; given the rays
@@ -38,9 +47,11 @@ from sim.motion import PosesAt
 from sim.raycast.culling import DirectionBins, cone_test, leaf_boxes
 from sim.raycast.kernels import (
     CHUNK_GEOMETRY,
+    INSTANCE_PAD_M,
     bounds3,
     chunk_pairs,
     distinct_groups,
+    instanced_rays,
     near_in_body_numpy,
     near_pairs,
     pack_open_rays,
@@ -49,6 +60,7 @@ from sim.raycast.kernels import (
     rays_meeting_boxes,
     refine_hits,
     take_hits,
+    take_nearest_hits,
 )
 from sim.raycast.sweep import CruisingMotions, is_cruising
 from sim.scene import Scene
@@ -113,7 +125,7 @@ class MeshIntersector(Protocol):
         ...
 
 
-MODES = ("fast", "reference")
+MODES = ("fast", "reference", "instanced")
 
 IntersectorFactory = Callable[[Sequence[tuple[Array, Array]]], MeshIntersector]
 """Builds an intersector from [(vertices (V, 3) float64, faces (F, 3) int32), ...]."""
@@ -283,10 +295,12 @@ class _OwnBodyPart:
 class SceneCaster:
     """Backend-independent ray casting against a Scene (see the module docstring).
 
-    mode "fast" (default): every moving mesh of a cast in one pass of compiled kernels (azimuth buckets,
-    each ray against the swept spheres, the sphere at the ray's time and the body box, body-frame rays, for
-    all meshes at once), then one backend call per mesh. mode "reference": mesh by mesh in numpy, the
-    cone tested on every ray. Both give the same hits bit for bit (tests/sim/test_raycast_fastpath.py).
+    mode "fast" (default): every moving mesh of a cast in one pass of compiled kernels (chunks of rays
+    against the swept spheres, each ray against the sphere at its time and the body box, body-frame rays,
+    for all meshes at once), then one backend call per mesh. mode "reference": mesh by mesh in numpy, the
+    cone tested on every ray. Both give the same hits bit for bit (tests/sim/test_raycast_fastpath.py,
+    tests/sim/test_raycast_chunks.py). mode "instanced": as fast, the actors in one backend call; the same
+    hits but at shared edges and silhouettes (the module docstring).
     """
 
     def __init__(self, scene: Scene, factory: IntersectorFactory, mode: str = "fast"):
@@ -346,6 +360,26 @@ class SceneCaster:
             self._radii[cruising],
         )
         self._fixed_rows: tuple[EgoFrameRays, dict[int, Array]] | None = None  # of the last rays, by slot
+        self._instanced = (
+            self._instanced_actors(factory) if mode == "instanced" and self._actor_slots else None
+        )
+
+    def _instanced_actors(self, factory: IntersectorFactory) -> tuple[MeshIntersector, Array, Array]:
+        """The opt-in "instanced" mode's one intersector of every actor's body-frame mesh, each shifted
+        so that its bounding sphere's centre sits on its own node of a cubic grid around the origin,
+        nodes further apart than two of the largest spheres (padded): a ray started at its mesh's sphere
+        and stopped at its exit cannot reach another copy. Returns it, each copy's shift (R, 3) and the
+        object index of each copy (R,) (its geometry id: the actor slots' order)."""
+        slots = self._actor_slots
+        spacing = 2.0 * (float(self._radii[slots].max()) + INSTANCE_PAD_M) + 1.0
+        side = int(np.ceil(len(slots) ** (1 / 3) - 1e-9))
+        node = np.stack(np.unravel_index(np.arange(len(slots)), (side, side, side)), axis=1) - 0.5 * (
+            side - 1
+        )
+        shift = node * spacing - self._body_centres[slots]
+        objects = [self.scene.objects[self._actors[k]] for k in slots]
+        meshes = [(o.asset.vertices_m + s, o.asset.faces) for o, s in zip(objects, shift, strict=True)]
+        return factory(meshes), shift, np.array([self._actors[k] for k in slots], dtype=np.int32)
 
     def _own_body_part(self, slot: int) -> _OwnBodyPart | None:
         """How own-body mesh `slot` sits in the ego frame, when that is known exactly (else None)."""
@@ -529,7 +563,7 @@ class SceneCaster:
         t_mid, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
         centres, swept = np.empty((len(slots), 3)), np.empty(len(slots))
         each = list(enumerate(slots))
-        if self.mode == "fast" and len(self._cruising.radius):  # every cruising mesh in array operations
+        if self.mode != "reference" and len(self._cruising.radius):  # every cruising mesh in array operations
             cruise = self._cruise_row[slots]
             rows = np.flatnonzero(cruise >= 0)
             all_centres, all_swept = self._cruising.swept(t_lo, t_hi)
@@ -650,6 +684,42 @@ class SceneCaster:
             self._boxes[slot],
             best,
         )
+        if self._instanced is not None and slots == self._actor_slots:  # one backend call for every mesh
+            intersector, shift, object_of_copy = self._instanced
+            o32, d32, t0, far = instanced_rays(
+                cast.o,
+                cast.d,
+                rows,
+                near,
+                near_offsets,
+                local,
+                group_offsets,
+                cos,
+                sin,
+                centre,
+                along,
+                self._radii[slot],
+                shift,
+                best,
+            )
+            mesh_of_pair = np.repeat(np.arange(len(slots)), np.diff(near_offsets))
+            pose_of_pair = first_pose + group_offsets[mesh_of_pair] + local[near]
+            geom, prim, tt = intersector.first_hit(o32, d32, far)
+            take_nearest_hits(
+                rows,
+                near,
+                geom,
+                prim,
+                tt,
+                t0,
+                object_of_copy,
+                pose_of_pair,
+                cast.obj,
+                cast.tri,
+                best,
+                cast.pose_row,
+            )
+            return
         changed = False  # whether an earlier mesh of this pass shortened some ray
         for row in np.flatnonzero(np.diff(near_offsets) > 0).tolist():
             a, b = int(near_offsets[row]), int(near_offsets[row + 1])

@@ -552,3 +552,84 @@ def take_hits(
         if geom[k] >= 0:
             i = rows[k]
             obj[i], tri[i], best[i] = object_of_geometry[geom[k]], prim[k], t[k]
+
+
+INSTANCE_PAD_M = 0.01  # an instanced ray's segment reaches this far past its sphere: >> float32 rounding
+
+
+@numba.njit(cache=True, nogil=True)
+def instanced_rays(
+    o: Array,
+    d: Array,
+    rows: Array,
+    near: Array,
+    near_offsets: Array,
+    local: Array,
+    group_offsets: Array,
+    cos: Array,
+    sin: Array,
+    centre: Array,
+    along: Array,
+    radius: Array,
+    copy_offset: Array,
+    best: Array,
+) -> tuple[Array, Array, Array, Array]:  # pragma: no cover - compiled; measured against per-mesh casts
+    """The pairs of `near_pairs` (mesh r's in near_offsets[r]:near_offsets[r + 1]) as rays against one
+    scene holding every mesh's body-frame copy shifted by copy_offset[r] (3,): each ray moved into its
+    mesh's body frame (near_pairs' operations), started where it enters the mesh's sphere padded by
+    INSTANCE_PAD_M (t0 = along - radius - pad, at least 0) and shifted by the copy's offset; its far limit
+    the sphere's exit or its nearest hit so far, whichever is nearer. Returns float32 origins and
+    directions (K, 3), t0 (K,) (a hit's distance is t0 plus the backend's) and the far limits (K,)."""
+    k = len(near)
+    o32 = np.empty((k, 3), np.float32)
+    d32 = np.empty((k, 3), np.float32)
+    t0 = np.empty(k)
+    far = np.empty(k)
+    for r in range(len(near_offsets) - 1):
+        pad_rad = radius[r] + INSTANCE_PAD_M
+        for m in range(near_offsets[r], near_offsets[r + 1]):
+            j = near[m]
+            i = rows[j]
+            q = group_offsets[r] + local[j]
+            c, s = cos[q], sin[q]
+            p0, p1, p2 = o[i, 0] - centre[q, 0], o[i, 1] - centre[q, 1], o[i, 2] - centre[q, 2]
+            bo0, bo1, bo2 = c * p0 + s * p1, c * p1 - s * p0, p2
+            bd0, bd1, bd2 = c * d[i, 0] + s * d[i, 1], c * d[i, 1] - s * d[i, 0], d[i, 2]
+            start = max(0.0, along[m] - pad_rad)
+            o32[m, 0] = bo0 + start * bd0 + copy_offset[r, 0]
+            o32[m, 1] = bo1 + start * bd1 + copy_offset[r, 1]
+            o32[m, 2] = bo2 + start * bd2 + copy_offset[r, 2]
+            d32[m, 0], d32[m, 1], d32[m, 2] = bd0, bd1, bd2
+            t0[m] = start
+            far[m] = min(best[i], along[m] + pad_rad) - start
+    return o32, d32, t0, far
+
+
+@numba.njit(cache=True, nogil=True)
+def take_nearest_hits(
+    rows: Array,
+    near: Array,
+    geom: Array,
+    prim: Array,
+    t: Array,
+    t0: Array,
+    object_of_geometry: Array,
+    pose_of_pair: Array,
+    obj: Array,
+    tri: Array,
+    best: Array,
+    pose_row: Array,
+) -> None:  # pragma: no cover - compiled; measured against per-mesh casts
+    """Each ray's nearest hit among its pairs of one instanced cast (`instanced_rays`; the backend was
+    limited to the ray's nearest hit so far): obj, tri, best (t0 + t) and pose_row (pose_of_pair) of it."""
+    taken = np.zeros(len(obj), np.bool_)
+    for m in range(len(near)):
+        if geom[m] < 0:
+            continue
+        i = rows[near[m]]
+        dist = t0[m] + t[m]
+        if taken[i] and dist >= best[i]:
+            continue  # a nearer pair of this cast hit it
+        obj[i], tri[i], best[i] = object_of_geometry[geom[m]], prim[m], dist
+        pose_row[i] = pose_of_pair[m]
+        taken[i] = True

@@ -240,3 +240,38 @@ def test_shuffled_rays_take_the_azimuth_chunks_and_hit_the_same(monkeypatch):
     assert binned == [len(o)]
     for field in dataclasses.fields(ordered):
         np.testing.assert_array_equal(getattr(shuffled, field.name), getattr(ordered, field.name)[perm])
+
+
+def test_instanced_mode_casts_every_actor_in_one_call_with_the_same_hits_but_at_shared_edges(monkeypatch):
+    """The opt-in offset instancing (every actor's copy in one scene, one backend call) against the
+    per-mesh casts: the same object on every ray but a few in 10^4 (float32 origins near the copies'
+    offsets: a ray through a silhouette edge), the same triangle but at shared edges, and on the same
+    triangle the same distance bit for bit (the float64 refinement does not depend on the backend's)."""
+    built = build(load_scenario("highway_convoy"))
+    sim = Simulator(many_cars(built.scene, 60), built.rig, 0, built.config)
+    rays = [sweep_rays(m, sim.scene.ego, sim.frame_time_s(1), built.config.timing) for m in built.rig.lidars]
+    o, d, t = (np.concatenate([getattr(r, f) for r in rays]) for f in ("origins_m", "directions", "times_s"))
+    instanced = EmbreeCaster(sim.scene, mode="instanced")
+    assert instanced._instanced is not None
+    intersector = instanced._instanced[0]
+    calls: list[int] = []
+    first_hit = intersector.first_hit
+
+    def counted(o32, d32, far):
+        calls.append(len(o32))
+        return first_hit(o32, d32, far)
+
+    monkeypatch.setattr(intersector, "first_hit", counted)
+    a = EmbreeCaster(sim.scene).cast(o, d, t, 200.0, sim._rays_in_ego)
+    b = instanced.cast(o, d, t, 200.0, sim._rays_in_ego)
+    assert len(calls) == 1 and calls[0] > 10_000  # one call for every (ray, actor) pair
+    on_actors = np.isin(a.object_index, sim.scene.moving_indices)
+    assert on_actors.sum() > 20_000
+    assert np.mean(a.object_index != b.object_index) < 1e-4
+    same_object = a.object_index == b.object_index
+    assert np.mean(a.triangle_index[on_actors] != b.triangle_index[on_actors]) < 1e-3
+    same = same_object & (a.triangle_index == b.triangle_index)
+    for field in ("distance_m", "normal", "cos_incidence"):
+        np.testing.assert_array_equal(getattr(a, field)[same], getattr(b, field)[same])
+    flips = same_object & ~same & (a.object_index >= 0)
+    np.testing.assert_allclose(a.distance_m[flips], b.distance_m[flips], atol=1e-9)  # coplanar neighbours
