@@ -1,6 +1,6 @@
 """Lidar frame simulation vs the warm raw ray cast of the same rays, part by part, paired in one run.
 
-    python benchmarks/bench_lidar.py [SCENARIO] [--reps N] [--actors 1,10,50,200]
+    python benchmarks/bench_lidar.py [SCENARIO] [--reps N] [--actors 1,10,50,200] [--mode fast]
 
 Reference ("raw"): one Embree scene holding every object of the simulated scene (static world, actors and
 the ego's own body placed at the frame time), built and cast once before timing (warm), then cast with
@@ -18,6 +18,7 @@ after the frame.
 Configurations: the scenario's rig (six lidars of the TruckScenes-like rig), the same without the ego's
 own body (what casting against it costs), and its first lidar alone; then the scenario's static world and
 rig with 1 / 10 / 50 / 200 synthetic cars around the ego, whose slope gives the cost per actor per frame.
+--mode picks the caster's mode (sim.raycast.base.MODES: "instanced" casts every actor in one Embree call).
 Prints tables; asserts nothing about time.
 """
 
@@ -44,7 +45,7 @@ from scenarios.spec import load_scenario
 from sim import assets
 from sim.motion import RigidMotion
 from sim.raycast import base
-from sim.raycast.embree import THREADS, EmbreeIntersector
+from sim.raycast.embree import THREADS, EmbreeCaster, EmbreeIntersector
 from sim.rig import Rig
 from sim.scene import Scene, SceneObject
 
@@ -206,6 +207,7 @@ def main() -> None:
     ap.add_argument("scenario", nargs="?", default="highway_convoy")
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--actors", default="1,10,50,200", help="comma-separated car counts ('' for none)")
+    ap.add_argument("--mode", default="fast", choices=base.MODES, help="the caster's mode")
     args = ap.parse_args()
     built = build(load_scenario(args.scenario))
     rig: Rig = built.rig
@@ -219,8 +221,11 @@ def main() -> None:
     results = {}
     for name, (scene, r) in configs.items():
         sim = simulate.Simulator(scene, r, built.seed, built.config)
+        sim.caster = EmbreeCaster(sim.scene, mode=args.mode)
         results[name] = measure(sim, args.reps)
-    print(f"{args.scenario}, rig {rig.name}, {args.reps} paired repetitions per configuration")
+    print(
+        f"{args.scenario}, rig {rig.name}, caster mode {args.mode}, {args.reps} paired repetitions per configuration"
+    )
     print_tables(results)
 
 
