@@ -224,7 +224,8 @@ def main() -> None:
         sim.caster = EmbreeCaster(sim.scene, mode=args.mode)
         results[name] = measure(sim, args.reps)
     print(
-        f"{args.scenario}, rig {rig.name}, caster mode {args.mode}, {args.reps} paired repetitions per configuration"
+        f"{args.scenario}, rig {rig.name}, caster mode {args.mode}, "
+        f"{args.reps} paired repetitions per configuration"
     )
     print_tables(results)
 
