@@ -87,6 +87,10 @@ class RayHits:
         return self.object_index >= 0
 
 
+HEADING_STEP_RAD = 1e-3
+"""Grid of a trailer's heading span in the own-body culling: the span widened to it (pad grows by at most
+reach x 1 mrad, 2 cm for a 20 m reach), so frames of one articulation reuse their rows."""
+
 OWN_BODY_PAD_M = 0.01
 """Pad of the own body's leaf boxes in the ego-frame candidate test: far above the rounding of world rays
 moved between frames (~1e-9 m) and of the backend's float32 rays near the own body (~1e-5 m), so a ray it
@@ -359,7 +363,8 @@ class SceneCaster:
             self._body_centres[cruising],
             self._radii[cruising],
         )
-        self._fixed_rows: tuple[EgoFrameRays, dict[int, Array]] | None = None  # of the last rays, by slot
+        # the own body's rows of the last ego-frame rays, by slot (a trailer's: by slot and heading span)
+        self._fixed_rows: tuple[EgoFrameRays, dict[int | tuple[int, float, float], Array]] | None = None
         self._instanced = (
             self._instanced_actors(factory) if mode == "instanced" and self._actor_slots else None
         )
@@ -396,16 +401,17 @@ class SceneCaster:
 
     def _own_body_rows(self, in_ego: EgoFrameRays, times: Array) -> dict[int, Array]:
         """Per own-body slot, the rows (ascending) of the rays that may reach it: those whose ego-frame
-        ray meets one of its leaf boxes padded by OWN_BODY_PAD_M (a trailer's: at its mid articulation
-        over the cast's distinct times, padded further by the farthest a vertex turns from there). A fixed
-        part's rows depend on the rays alone: made once per EgoFrameRays."""
+        ray meets one of its leaf boxes padded by OWN_BODY_PAD_M (a trailer's: at the middle of its heading
+        span over the cast's distinct times widened to HEADING_STEP_RAD, padded further by the farthest a
+        vertex turns from there). Kept per EgoFrameRays: a fixed part's rows depend on the rays alone, a
+        trailer's on the rays and its widened span."""
         out = {}
+        if self._fixed_rows is None or self._fixed_rows[0] is not in_ego:
+            self._fixed_rows = (in_ego, {})
+        known = self._fixed_rows[1]
         for part in self._own_parts:
             cos, sin, centre, pad = 1.0, 0.0, np.zeros(3), OWN_BODY_PAD_M
             if part.hitch is None:
-                if self._fixed_rows is None or self._fixed_rows[0] is not in_ego:
-                    self._fixed_rows = (in_ego, {})
-                known = self._fixed_rows[1]
                 if part.slot not in known:
                     known[part.slot] = rays_meeting_boxes(
                         in_ego.origins_m,
@@ -421,15 +427,22 @@ class SceneCaster:
                 out[part.slot] = known[part.slot]
                 continue
             heading = -part.hitch.articulation_rad(times)  # the trailer's heading in the ego frame
-            lo, hi = float(heading.min()), float(heading.max())
-            mid = 0.5 * (lo + hi)
-            cos, sin = float(np.cos(mid)), float(np.sin(mid))
-            back = part.hitch.centre_behind_kingpin_m
-            centre = np.array([part.hitch.hitch_x_m - back * cos, -back * sin, 0.0])
-            pad += part.reach_m * 0.5 * (hi - lo)  # a vertex turned by angle a moves <= reach * a
-            out[part.slot] = rays_meeting_boxes(
-                in_ego.origins_m, in_ego.directions, np.inf, cos, sin, centre, part.box, part.leaves, pad
-            )
+            # widened to a grid of HEADING_STEP_RAD: a trailer driving straight keeps its rows frame to frame
+            lo = float(np.floor(heading.min() / HEADING_STEP_RAD)) * HEADING_STEP_RAD
+            hi = float(np.ceil(heading.max() / HEADING_STEP_RAD)) * HEADING_STEP_RAD
+            key = (part.slot, lo, hi)
+            if key not in known:
+                mid = 0.5 * (lo + hi)
+                cos, sin = float(np.cos(mid)), float(np.sin(mid))
+                back = part.hitch.centre_behind_kingpin_m
+                centre = np.array([part.hitch.hitch_x_m - back * cos, -back * sin, 0.0])
+                pad += part.reach_m * 0.5 * (hi - lo)  # a vertex turned by angle a moves <= reach * a
+                if len(known) > 64:  # a turning trailer: a new span each frame
+                    known.clear()
+                known[key] = rays_meeting_boxes(
+                    in_ego.origins_m, in_ego.directions, np.inf, cos, sin, centre, part.box, part.leaves, pad
+                )
+            out[part.slot] = known[key]
         return out
 
     def cast(
