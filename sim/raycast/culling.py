@@ -1,13 +1,12 @@
-"""Conservative culling of rays against an actor's swept bounding sphere, sublinear in the rays per actor.
+"""Conservative culling helpers: the reference mode's cone test, the azimuth order of rays in no useful
+order, the own body's leaf boxes.
 
 An actor seen from outside its sphere subtends a cone of half-angle theta around the axis from the rays'
-origins to it. Rays are bucketed once per cast by the azimuth of their direction (`DirectionBins`), so an
-actor's cone test runs only over the buckets its cone can reach: a spherical cap of angular radius theta
-centred at elevation e spans azimuths within asin(sin theta / cos e) of its centre when it does not
-contain a pole (else every azimuth). Only the rays of those buckets are tested, each from its own
-origin against the swept sphere (compiled, sim.raycast.kernels.swept_pairs): a superset of the rays that
-can reach the actor, as is the reference's cone test over every ray (`cone_test`); the float64 sphere test
-at each ray's time and the cast decide.
+origins to it; the reference mode tests every ray's direction against it (`cone_test`), a superset of the
+rays that can reach the actor; the float64 sphere test at each ray's time and the cast decide. The fast
+mode culls chunks of consecutive rays instead (sim.raycast.kernels.ray_chunks / chunk_pairs), which
+needs rays in an order that keeps a chunk's directions together (a lidar's firing order); rays in no such
+order are chunked in the order of their azimuth bucket (`DirectionBins`).
 """
 
 from __future__ import annotations
@@ -16,14 +15,13 @@ import numpy as np
 
 Array = np.ndarray
 
-AZIMUTH_BINS = 720  # 0.5 deg buckets: a car at 50 m spans ~5 of them
+AZIMUTH_BINS = 720  # 0.5 deg buckets: a chunk of 64 rays spans one
 COS_MARGIN = 1e-6  # float32 rounding of the cone test's dot product
-ANGLE_MARGIN_RAD = 1e-4  # float32 rounding of the azimuths and of the cone's half-angle
 
 
 class DirectionBins:
-    """Rays (N,) bucketed by the azimuth of their float32 directions (N, 3): `order` (N,) the rows by
-    bucket, `start` (AZIMUTH_BINS + 1,) where each bucket begins in it (sim.raycast.kernels.swept_pairs)."""
+    """Rays (N,) bucketed by the azimuth of their directions (N, 3): `order` (N,) the rows by bucket,
+    `start` (AZIMUTH_BINS + 1,) where each bucket begins in it."""
 
     def __init__(self, d32: Array):
         azimuth = np.arctan2(d32[:, 1], d32[:, 0]).astype(np.float64)
