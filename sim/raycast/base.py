@@ -19,10 +19,12 @@ A backend only supplies a `MeshIntersector`: first hits of rays against a fixed 
   rays are cast with it, so both give the same hits bit for bit;
 - the opt-in "instanced" mode casts every actor in one backend call instead: each actor's body-frame copy
   sits at its own offset in one scene, and each (ray, actor) pair becomes a ray in that body frame started
-  where it enters the actor's sphere, shifted by the offset and stopped at the sphere's exit. Its float32
-  origins differ from the per-actor casts', so at a shared edge or a silhouette the backend may pick the
-  neighbouring triangle or miss: on the library scenes and 200 cars, 0-1.3 in 10^4 actor-hit rays get
-  another triangle (the same distance to 1e-14 m: coplanar neighbours), 4 in 10^5 another object;
+  where it enters the actor's sphere, shifted by the offset and stopped at the sphere's exit; the hits
+  are taken in the per-actor casts' order and tie rule. Its float32 origins differ from the per-actor
+  casts', so at an edge shared by coplanar triangles the backend may pick the neighbour: over 7 frames
+  of the library scenes and of 50 / 200 cars, 0-1.3 in 10^4 actor-hit rays get another triangle (the
+  same distance to 4e-15 m), none another object; on these CPUs it costs the same CPU time as the
+  per-actor casts (0.98-1.12 of it), so it stays opt-in;
 - the ego's own body (objects flagged `ego_body`) is cast first, like an actor; only the rays it does not
   stop go on to the world, so the own body occludes its sensors and blocked rays cost nothing more. Every
   ray starts inside its swept sphere, so without more knowledge every ray is its candidate; given the rays
@@ -718,6 +720,7 @@ class SceneCaster:
             mesh_of_pair = np.repeat(np.arange(len(slots)), np.diff(near_offsets))
             pose_of_pair = first_pose + group_offsets[mesh_of_pair] + local[near]
             geom, prim, tt = intersector.first_hit(o32, d32, far)
+            sphere_start = along - self._radii[slot][mesh_of_pair]
             take_nearest_hits(
                 rows,
                 near,
@@ -725,6 +728,7 @@ class SceneCaster:
                 prim,
                 tt,
                 t0,
+                sphere_start,
                 object_of_copy,
                 pose_of_pair,
                 cast.obj,

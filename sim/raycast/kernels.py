@@ -613,6 +613,7 @@ def take_nearest_hits(
     prim: Array,
     t: Array,
     t0: Array,
+    sphere_start: Array,
     object_of_geometry: Array,
     pose_of_pair: Array,
     obj: Array,
@@ -620,16 +621,19 @@ def take_nearest_hits(
     best: Array,
     pose_row: Array,
 ) -> None:  # pragma: no cover - compiled; measured against per-mesh casts
-    """Each ray's nearest hit among its pairs of one instanced cast (`instanced_rays`; the backend was
-    limited to the ray's nearest hit so far): obj, tri, best (t0 + t) and pose_row (pose_of_pair) of it."""
+    """The hits of one instanced cast (`instanced_rays`; pairs in mesh order) taken as the per-mesh casts
+    take them: a ray hit by an earlier mesh of this cast takes a later mesh's hit only if that mesh's
+    sphere starts (sphere_start: along - radius) before the ray's hit and the hit lies within the backend's
+    far limit of it (`far_limits`: a later mesh wins a tie, as where two cars overlap). Writes obj, tri,
+    best (t0 + t) and pose_row (pose_of_pair)."""
     taken = np.zeros(len(obj), np.bool_)
     for m in range(len(near)):
         if geom[m] < 0:
             continue
         i = rows[near[m]]
         dist = t0[m] + t[m]
-        if taken[i] and dist >= best[i]:
-            continue  # a nearer pair of this cast hit it
+        if taken[i] and (sphere_start[m] > best[i] or dist > min(best[i] * (1 + 1e-6) + 1e-4, 3.0e38)):
+            continue
         obj[i], tri[i], best[i] = object_of_geometry[geom[m]], prim[m], dist
         pose_row[i] = pose_of_pair[m]
         taken[i] = True

@@ -244,9 +244,10 @@ def test_shuffled_rays_take_the_azimuth_chunks_and_hit_the_same(monkeypatch):
 
 def test_instanced_mode_casts_every_actor_in_one_call_with_the_same_hits_but_at_shared_edges(monkeypatch):
     """The opt-in offset instancing (every actor's copy in one scene, one backend call) against the
-    per-mesh casts: the same object on every ray but a few in 10^4 (float32 origins near the copies'
-    offsets: a ray through a silhouette edge), the same triangle but at shared edges, and on the same
-    triangle the same distance bit for bit (the float64 refinement does not depend on the backend's)."""
+    per-mesh casts: the same object on every ray but at most a few in 10^5 (float32 origins near the
+    copies' offsets: a ray through a silhouette edge), the same triangle but at shared edges, and on the
+    same triangle the same distance bit for bit (the float64 refinement does not depend on the
+    backend's)."""
     built = build(load_scenario("highway_convoy"))
     sim = Simulator(many_cars(built.scene, 60), built.rig, 0, built.config)
     rays = [sweep_rays(m, sim.scene.ego, sim.frame_time_s(1), built.config.timing) for m in built.rig.lidars]
@@ -267,7 +268,7 @@ def test_instanced_mode_casts_every_actor_in_one_call_with_the_same_hits_but_at_
     assert len(calls) == 1 and calls[0] > 10_000  # one call for every (ray, actor) pair
     on_actors = np.isin(a.object_index, sim.scene.moving_indices)
     assert on_actors.sum() > 20_000
-    assert np.mean(a.object_index != b.object_index) < 1e-4
+    assert np.mean(a.object_index != b.object_index) < 3e-5
     same_object = a.object_index == b.object_index
     assert np.mean(a.triangle_index[on_actors] != b.triangle_index[on_actors]) < 1e-3
     same = same_object & (a.triangle_index == b.triangle_index)
