@@ -53,90 +53,6 @@ SWEPT_PAD_M = 1e-6  # float64 rounding of the swept-sphere test, far below any m
 
 
 @numba.njit(cache=True, nogil=True)
-def swept_pairs(
-    o: Array,
-    d: Array,
-    od_by_bin: Array,
-    order: Array,
-    start: Array,
-    first_bin: Array,
-    bin_span: Array,
-    centre: Array,
-    swept: Array,
-    best: Array,
-    known_lo: Array,
-    known_hi: Array,
-    known_rows: Array,
-) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against numpy in the tests
-    """Candidate rays of R moving meshes at once, as CSR: offsets (R + 1,) and rows (in bucket order;
-    every ray's result is independent of the order it is cast in).
-
-    o, d: (N, 3) float64 rays; order / start: their azimuth buckets (sim.raycast.culling), od_by_bin
-    (N, 6) the rays' origins and directions in bucket order (read in sequence, not gathered; empty:
-    gathered ray by ray, where the buckets are scanned too little to pay for the copy). Mesh r takes
-    the rays of its bin_span[r] buckets from first_bin[r] (wrapping) that meet its swept bounding sphere
-    (centre (R, 3), radius swept (R,), padded by SWEPT_PAD_M) before their nearest hit so far best (N,),
-    each from its own origin: every ray that can meet the mesh at its own time, and few others. A mesh
-    whose candidates are known beforehand (the own body, `rays_meeting_boxes`: known_lo[r] >= 0) tests
-    only the rays known_rows[known_lo[r]:known_hi[r]] (ascending), not its buckets.
-    """
-    n, n_bins, meshes = len(o), len(start) - 1, len(first_bin)
-    sequential = len(od_by_bin) > 0
-    rows = np.empty(max(n, 1024), np.int64)  # grown by doubling: memory follows the pairs found
-    offsets = np.zeros(meshes + 1, np.int64)
-    k = 0
-    for r in range(meshes):
-        c0, c1, c2 = centre[r, 0], centre[r, 1], centre[r, 2]
-        rad = swept[r] + SWEPT_PAD_M
-        known = known_lo[r] >= 0
-        every = known or bin_span[r] >= n_bins  # every bucket: run over the rays in their own order
-        for step in range(1 if every else bin_span[r]):
-            b = first_bin[r] + step
-            b = b - n_bins if b >= n_bins else b
-            lo, hi = (0, n) if every else (start[b], start[b + 1])
-            if known:
-                lo, hi = known_lo[r], known_hi[r]
-            for j in range(lo, hi):
-                if every:
-                    i = known_rows[j] if known else j
-                    o0, o1, o2, d0, d1, d2 = o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2]
-                elif sequential:
-                    i = -1  # looked up once the ray passes the sphere test
-                    o0, o1, o2 = od_by_bin[j, 0], od_by_bin[j, 1], od_by_bin[j, 2]
-                    d0, d1, d2 = od_by_bin[j, 3], od_by_bin[j, 4], od_by_bin[j, 5]
-                else:
-                    i = order[j]
-                    o0, o1, o2, d0, d1, d2 = o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2]
-                w0, w1, w2 = c0 - o0, c1 - o1, c2 - o2
-                along = w0 * d0 + w1 * d1 + w2 * d2
-                if along < -rad or (w0 * w0 + w1 * w1 + w2 * w2) - along * along > rad * rad:
-                    continue
-                if i < 0:
-                    i = order[j]
-                if along - rad > best[i]:
-                    continue
-                if k == len(rows):
-                    grown = np.empty(2 * len(rows), np.int64)
-                    grown[:k] = rows[:k]
-                    rows = grown
-                rows[k] = i
-                k += 1
-        offsets[r + 1] = k
-    return offsets, rows[:k]
-
-
-@numba.njit(cache=True, nogil=True)
-def gather_rays(o: Array, d: Array, order: Array) -> Array:  # pragma: no cover - compiled; tested
-    """(M, 6) origins and directions of the rays order (M,) of o, d (N, 3), side by side (one pass)."""
-    out = np.empty((len(order), 6))
-    for j in range(len(order)):
-        i = order[j]
-        out[j, 0], out[j, 1], out[j, 2] = o[i, 0], o[i, 1], o[i, 2]
-        out[j, 3], out[j, 4], out[j, 5] = d[i, 0], d[i, 1], d[i, 2]
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
 def bounds3(p: Array) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against numpy
     """Per-axis minimum and maximum (3,) of points p (N, 3), N >= 1, in one pass (numpy's min / max over
     axis 0 of an (N, 3) array stride through it; min and max are exact, so the same values)."""
@@ -309,6 +225,16 @@ def near_pairs(
     return near_offsets, near[:k], along_out[:k], body_o[:k], body_d[:k]
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _miss(
+    i: int, dist: Array, obj: Array, tri: Array, normal: Array, cos_inc: Array
+) -> None:  # pragma: no cover - compiled
+    """Row i of RayHits' fields as a miss: distance inf, object and triangle -1, normal and cosine 0."""
+    dist[i], obj[i], tri[i] = np.inf, -1, -1
+    normal[i, 0], normal[i, 1], normal[i, 2] = 0.0, 0.0, 0.0
+    cos_inc[i] = 0.0
+
+
 @numba.njit(cache=True, nogil=True)
 def refine_hits(
     o: Array,
@@ -331,14 +257,15 @@ def refine_hits(
     (-1: static), intersected with the ray. Returns distance, object, triangle, normal facing the ray,
     cos of incidence (RayHits' fields)."""
     n = len(o)
-    dist = np.full(n, np.inf)
-    out_obj = np.full(n, -1, np.int32)
-    out_tri = np.full(n, -1, np.int32)
-    normal = np.zeros((n, 3))
-    cos_inc = np.zeros(n)
+    dist = np.empty(n)  # every element written below: a miss in _miss
+    out_obj = np.empty(n, np.int32)
+    out_tri = np.empty(n, np.int32)
+    normal = np.empty((n, 3))
+    cos_inc = np.empty(n)
     for i in range(n):
         ob = obj[i]
         if ob < 0:
+            _miss(i, dist, out_obj, out_tri, normal, cos_inc)
             continue
         f = flat_offset[ob] + tri[i]
         v0, v1, v2 = flat_v0[f, 0], flat_v0[f, 1], flat_v0[f, 2]
@@ -354,6 +281,7 @@ def refine_hits(
         else:
             exact = _dot3(v0 - o[i, 0], v1 - o[i, 1], v2 - o[i, 2], n0, n1, n2) / denom
         if not (exact > 0 and exact <= tmax[i]):  # a float32 hit on the range limit can land just beyond
+            _miss(i, dist, out_obj, out_tri, normal, cos_inc)
             continue
         dist[i], out_obj[i], out_tri[i] = exact, ob, tri[i]
         if denom > 0:  # face the ray
@@ -362,3 +290,350 @@ def refine_hits(
             normal[i, 0], normal[i, 1], normal[i, 2] = n0, n1, n2
         cos_inc[i] = min(abs(denom), 1.0)
     return dist, out_obj, out_tri, normal, cos_inc
+
+
+CHUNK_RAYS = 64
+"""Rays per chunk of the chunked culling (`ray_chunks`): a lidar's consecutive rays are one or two firing
+columns, so a chunk's directions lie in a narrow vertical band."""
+SUPER_CHUNKS = 16  # chunks per super-chunk, tested first: a mesh far from a super-chunk skips 16 tests
+CHUNK_MARGIN_M = 1e-6  # float64 rounding of the chunk test, on top of the per-ray test's SWEPT_PAD_M
+CHUNK_GEOMETRY = 11  # columns of `ray_chunks`' geometry table
+
+
+@numba.njit(cache=True, nogil=True)
+def _bound_rays(
+    o: Array,
+    d: Array,
+    order: Array,
+    group: Array,
+    open_: Array,
+    best: Array,
+    slice_of_group: Array,
+    n_slices: int,
+    j0: int,
+    j1: int,
+    geo: Array,
+) -> int:  # pragma: no cover - compiled
+    """Write the bounds of rays j0..j1 of `order` (empty: row order) into geo (CHUNK_GEOMETRY,) (see
+    `ray_chunks`); returns their time slice."""
+    lo0 = lo1 = lo2 = np.inf
+    hi0 = hi1 = hi2 = -np.inf
+    sx = sy = 0.0
+    z_lo, z_hi, far = np.inf, -np.inf, -np.inf
+    s0 = slice_of_group[group[order[j0] if len(order) else j0]]
+    for j in range(j0, j1):
+        i = order[j] if len(order) else j
+        lo0, hi0 = min(lo0, o[i, 0]), max(hi0, o[i, 0])
+        lo1, hi1 = min(lo1, o[i, 1]), max(hi1, o[i, 1])
+        lo2, hi2 = min(lo2, o[i, 2]), max(hi2, o[i, 2])
+        sx += d[i, 0]
+        sy += d[i, 1]
+        z_lo, z_hi = min(z_lo, d[i, 2]), max(z_hi, d[i, 2])
+        if open_[i] and best[i] > far:
+            far = best[i]
+        if slice_of_group[group[i]] != s0:
+            s0 = n_slices
+    c0, c1, c2 = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
+    h = np.hypot(sx, sy)
+    axis = h > 1e-6 * (j1 - j0)
+    hx, hy = (sx / h, sy / h) if axis else (1.0, 0.0)
+    radius_sq, band, back = 0.0, 0.0, 1.0
+    for j in range(j0, j1):
+        i = order[j] if len(order) else j
+        p0, p1, p2 = o[i, 0] - c0, o[i, 1] - c1, o[i, 2] - c2
+        radius_sq = max(radius_sq, p0 * p0 + p1 * p1 + p2 * p2)
+        band = max(band, abs(d[i, 1] * hx - d[i, 0] * hy))
+        back = min(back, d[i, 0] * hx + d[i, 1] * hy)
+    if not axis:
+        band, back = 2.0, -1.0  # no horizontal axis: no band
+    geo[0], geo[1], geo[2], geo[3] = c0, c1, c2, np.sqrt(radius_sq) * (1 + 1e-12)
+    geo[4], geo[5], geo[6], geo[7] = hx, hy, band, back
+    geo[8], geo[9], geo[10] = z_lo, z_hi, far
+    return s0
+
+
+@numba.njit(cache=True, nogil=True)
+def ray_chunks(
+    o: Array,
+    d: Array,
+    order: Array,
+    group: Array,
+    open_: Array,
+    best: Array,
+    slice_of_group: Array,
+    n_slices: int,
+) -> tuple[Array, Array, Array, Array]:  # pragma: no cover - compiled; checked against an exhaustive test
+    """Bounds of the rays o, d (N, 3), taken CHUNK_RAYS at a time in the order `order` (N,) (empty: row
+    order), and of every SUPER_CHUNKS chunks together, for `chunk_pairs`' conservative test. Per chunk
+    (C,) and super-chunk (C / SUPER_CHUNKS,): geometry (CHUNK_GEOMETRY,): the centre (3) and radius of a
+    sphere holding its origins; the unit horizontal axis (2) of its directions and the largest |d . n| over
+    its directions of the axis' horizontal normal n (the half-width of the vertical band of directions; 2:
+    no band); the least d . axis (the band's back side is empty where it is >= 0); the least and greatest
+    d_z; the greatest nearest-hit-so-far `best` of its open rays (-inf: none open). And its time slice:
+    slice_of_group of its rays' time groups `group` (N,) where all share one, else n_slices (the whole
+    cast's span). Returns chunk geometry (C, CHUNK_GEOMETRY), chunk slices (C,), and the same of the
+    super-chunks."""
+    n = len(order) if len(order) else len(o)
+    chunks = (n + CHUNK_RAYS - 1) // CHUNK_RAYS
+    supers = (chunks + SUPER_CHUNKS - 1) // SUPER_CHUNKS
+    geo, slices = np.empty((chunks, CHUNK_GEOMETRY)), np.empty(chunks, np.int64)
+    super_geo, super_slices = np.empty((supers, CHUNK_GEOMETRY)), np.empty(supers, np.int64)
+    args = (o, d, order, group, open_, best, slice_of_group, n_slices)
+    for sc in range(supers):
+        j0 = sc * SUPER_CHUNKS * CHUNK_RAYS
+        super_slices[sc] = _bound_rays(*args, j0, min(n, j0 + SUPER_CHUNKS * CHUNK_RAYS), super_geo[sc])
+        for c in range(sc * SUPER_CHUNKS, min(chunks, (sc + 1) * SUPER_CHUNKS)):  # their rays are in cache
+            slices[c] = _bound_rays(*args, c * CHUNK_RAYS, min(n, (c + 1) * CHUNK_RAYS), geo[c])
+    return geo, slices, super_geo, super_slices
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _chunk_may_meet(
+    geo: Array, c: int, s0: float, s1: float, s2: float, rad: float
+) -> bool:  # pragma: no cover
+    """Whether a ray of chunk c (`ray_chunks`) may pass the per-ray swept-sphere test against the sphere
+    (s0, s1, s2), radius rad (padded): with w = C - o and the closest point P = o + a d of the ray's line
+    to the centre C (|C - P| <= rad, -rad <= a <= best + rad), an origin o within r_o of the chunk's
+    centre o_c gives W = C - o_c = a d + (C - P) + (o - o_c), so |W| <= best + 2 rad + r_o, and along the
+    band's normal n, the axis h and z: |W . n| <= (|W| + r_o) band + rad + r_o, W . h >= -(2 rad + r_o)
+    (back side empty), W_z within [-rad, |W| + r_o] x [d_z min, d_z max] + [-(rad + r_o), rad + r_o]."""
+    w0, w1, w2 = s0 - geo[c, 0], s1 - geo[c, 1], s2 - geo[c, 2]
+    r_o = geo[c, 3]
+    dist = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    reach = rad + r_o + CHUNK_MARGIN_M + 1e-9 * dist
+    if dist > geo[c, 10] + rad + reach:
+        return False
+    hx, hy, band = geo[c, 4], geo[c, 5], geo[c, 6]
+    if abs(w1 * hx - w0 * hy) > (dist + r_o) * band + reach:
+        return False
+    if geo[c, 7] >= 0.0 and w0 * hx + w1 * hy < -(rad + reach):
+        return False
+    a_hi = dist + r_o
+    z_lo, z_hi = geo[c, 8], geo[c, 9]
+    lo = min(min(-rad * z_lo, -rad * z_hi), min(a_hi * z_lo, a_hi * z_hi))
+    hi = max(max(-rad * z_lo, -rad * z_hi), max(a_hi * z_lo, a_hi * z_hi))
+    return lo - reach <= w2 <= hi + reach
+
+
+@numba.njit(cache=True, nogil=True)
+def chunk_pairs(
+    o: Array,
+    d: Array,
+    order: Array,
+    chunks: tuple[Array, Array, Array, Array],
+    open_: Array,
+    best: Array,
+    centre: Array,
+    swept: Array,
+    known_lo: Array,
+    known_hi: Array,
+    known_rows: Array,
+) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against an exhaustive test
+    """Candidate rays of R moving meshes at once, as CSR: offsets (R + 1,) and rows (in chunk order).
+
+    o, d: (N, 3) float64 rays in chunks of `order` (empty: row order) with bounds `chunks` (`ray_chunks`).
+    Mesh r takes the open rays (open_ (N,) bool) that meet its bounding sphere swept over their chunk's
+    time slice s (centre[s, r] (S + 1, R, 3), radius swept[s, r] (S + 1, R); slice S: the whole cast's
+    span, which holds every slice's), padded by SWEPT_PAD_M, before their nearest hit so far best (N,),
+    each from its own origin; a super-chunk or chunk whose bounds cannot meet the sphere
+    (`_chunk_may_meet`) is skipped whole. A mesh whose candidates are known beforehand (the own body:
+    known_lo[r] >= 0) tests only the rows known_rows[known_lo[r]:known_hi[r]] against its sphere over the
+    whole span.
+    """
+    geo, chunk_slice, super_geo, super_slice = chunks
+    n, meshes, whole = len(o), centre.shape[1], centre.shape[0] - 1
+    n_rays = len(order) if len(order) else n
+    rows = np.empty(max(n, 1024), np.int64)  # grown by doubling: memory follows the pairs found
+    offsets = np.zeros(meshes + 1, np.int64)
+    k = 0
+    for r in range(meshes):
+        known = known_lo[r] >= 0
+        for sc in range(1 if known else len(super_geo)):
+            if not known:
+                s = super_slice[sc]
+                if not _chunk_may_meet(
+                    super_geo,
+                    sc,
+                    centre[s, r, 0],
+                    centre[s, r, 1],
+                    centre[s, r, 2],
+                    swept[s, r] + SWEPT_PAD_M,
+                ):
+                    continue
+            for c in range(1 if known else SUPER_CHUNKS):
+                c = c + sc * SUPER_CHUNKS
+                if not known and c >= len(geo):
+                    break
+                s = whole if known else chunk_slice[c]
+                c0, c1, c2 = centre[s, r, 0], centre[s, r, 1], centre[s, r, 2]
+                rad = swept[s, r] + SWEPT_PAD_M
+                if known:
+                    lo, hi = known_lo[r], known_hi[r]
+                else:
+                    if not _chunk_may_meet(geo, c, c0, c1, c2, rad):
+                        continue
+                    lo, hi = c * CHUNK_RAYS, min(n_rays, (c + 1) * CHUNK_RAYS)
+                for j in range(lo, hi):
+                    i = known_rows[j] if known else (order[j] if len(order) else j)
+                    if not open_[i]:
+                        continue
+                    w0, w1, w2 = c0 - o[i, 0], c1 - o[i, 1], c2 - o[i, 2]
+                    along = w0 * d[i, 0] + w1 * d[i, 1] + w2 * d[i, 2]
+                    if along < -rad or (w0 * w0 + w1 * w1 + w2 * w2) - along * along > rad * rad:
+                        continue
+                    if along - rad > best[i]:
+                        continue
+                    if k == len(rows):
+                        grown = np.empty(2 * len(rows), np.int64)
+                        grown[:k] = rows[:k]
+                        rows = grown
+                    rows[k] = i
+                    k += 1
+        offsets[r + 1] = k
+    return offsets, rows[:k]
+
+
+@numba.njit(cache=True, nogil=True)
+def pack_open_rays(
+    o: Array, d: Array, open_: Array, shift: Array
+) -> tuple[Array, Array, Array]:  # pragma: no cover - compiled; checked against numpy in the tests
+    """The open rays (open_ (N,) bool) in one pass: their rows (K,), float32 origins o - shift (K, 3) (the
+    difference in float64, then rounded, as numpy's (o - shift).astype(float32)) and directions (K, 3)."""
+    rows = np.flatnonzero(open_)
+    o32 = np.empty((len(rows), 3), np.float32)
+    d32 = np.empty((len(rows), 3), np.float32)
+    for k in range(len(rows)):
+        i = rows[k]
+        for a in range(3):
+            o32[k, a] = o[i, a] - shift[a]
+            d32[k, a] = d[i, a]
+    return rows, o32, d32
+
+
+@numba.njit(cache=True, nogil=True)
+def ray_faults(o: Array, d: Array) -> tuple[bool, bool, float]:  # pragma: no cover - compiled; tested
+    """In one pass over rays o, d (N, 3): whether every origin and every direction is finite, and the
+    largest |d . d - 1| (the caster's input checks; the dot product in einsum's order)."""
+    o_finite, d_finite, err = True, True, 0.0
+    for i in range(len(o)):
+        for a in range(3):
+            o_finite &= np.isfinite(o[i, a])
+            d_finite &= np.isfinite(d[i, a])
+        e = abs(_dot3(d[i, 0], d[i, 1], d[i, 2], d[i, 0], d[i, 1], d[i, 2]) - 1.0)
+        if e > err or e != e:
+            err = e if e == e else np.inf
+    return o_finite, d_finite, err
+
+
+@numba.njit(cache=True, nogil=True)
+def far_limits(tfar: Array) -> Array:  # pragma: no cover - compiled; checked against numpy in the tests
+    """The backends' float32 far limits (N,) of float64 limits tfar (N,): tfar (1 + 1e-6) + 1e-4 (float32
+    rounding at the range limit; the float64 refinement decides), at most 3e38, rounded to float32."""
+    out = np.empty(len(tfar), np.float32)
+    for i in range(len(tfar)):
+        out[i] = min(tfar[i] * (1 + 1e-6) + 1e-4, 3.0e38)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def take_hits(
+    rows: Array,
+    geom: Array,
+    prim: Array,
+    t: Array,
+    object_of_geometry: Array,
+    obj: Array,
+    tri: Array,
+    best: Array,
+) -> None:  # pragma: no cover - compiled; the caster's equality tests cover it
+    """Write a backend's hits on rays rows (K,) (geometry geom (K,), -1: miss; triangle prim, distance t)
+    into the cast's obj / tri / best (N,), the geometry mapped to its object by object_of_geometry."""
+    for k in range(len(rows)):
+        if geom[k] >= 0:
+            i = rows[k]
+            obj[i], tri[i], best[i] = object_of_geometry[geom[k]], prim[k], t[k]
+
+
+INSTANCE_PAD_M = 0.01  # an instanced ray's segment reaches this far past its sphere: >> float32 rounding
+
+
+@numba.njit(cache=True, nogil=True)
+def instanced_rays(
+    o: Array,
+    d: Array,
+    rows: Array,
+    near: Array,
+    near_offsets: Array,
+    local: Array,
+    group_offsets: Array,
+    cos: Array,
+    sin: Array,
+    centre: Array,
+    along: Array,
+    radius: Array,
+    copy_offset: Array,
+    best: Array,
+) -> tuple[Array, Array, Array, Array]:  # pragma: no cover - compiled; measured against per-mesh casts
+    """The pairs of `near_pairs` (mesh r's in near_offsets[r]:near_offsets[r + 1]) as rays against one
+    scene holding every mesh's body-frame copy shifted by copy_offset[r] (3,): each ray moved into its
+    mesh's body frame (near_pairs' operations), started where it enters the mesh's sphere padded by
+    INSTANCE_PAD_M (t0 = along - radius - pad, at least 0) and shifted by the copy's offset; its far limit
+    the sphere's exit or its nearest hit so far, whichever is nearer. Returns float32 origins and
+    directions (K, 3), t0 (K,) (a hit's distance is t0 plus the backend's) and the far limits (K,)."""
+    k = len(near)
+    o32 = np.empty((k, 3), np.float32)
+    d32 = np.empty((k, 3), np.float32)
+    t0 = np.empty(k)
+    far = np.empty(k)
+    for r in range(len(near_offsets) - 1):
+        pad_rad = radius[r] + INSTANCE_PAD_M
+        for m in range(near_offsets[r], near_offsets[r + 1]):
+            j = near[m]
+            i = rows[j]
+            q = group_offsets[r] + local[j]
+            c, s = cos[q], sin[q]
+            p0, p1, p2 = o[i, 0] - centre[q, 0], o[i, 1] - centre[q, 1], o[i, 2] - centre[q, 2]
+            bo0, bo1, bo2 = c * p0 + s * p1, c * p1 - s * p0, p2
+            bd0, bd1, bd2 = c * d[i, 0] + s * d[i, 1], c * d[i, 1] - s * d[i, 0], d[i, 2]
+            start = max(0.0, along[m] - pad_rad)
+            o32[m, 0] = bo0 + start * bd0 + copy_offset[r, 0]
+            o32[m, 1] = bo1 + start * bd1 + copy_offset[r, 1]
+            o32[m, 2] = bo2 + start * bd2 + copy_offset[r, 2]
+            d32[m, 0], d32[m, 1], d32[m, 2] = bd0, bd1, bd2
+            t0[m] = start
+            far[m] = min(best[i], along[m] + pad_rad) - start
+    return o32, d32, t0, far
+
+
+@numba.njit(cache=True, nogil=True)
+def take_nearest_hits(
+    rows: Array,
+    near: Array,
+    geom: Array,
+    prim: Array,
+    t: Array,
+    t0: Array,
+    sphere_start: Array,
+    object_of_geometry: Array,
+    pose_of_pair: Array,
+    obj: Array,
+    tri: Array,
+    best: Array,
+    pose_row: Array,
+) -> None:  # pragma: no cover - compiled; measured against per-mesh casts
+    """The hits of one instanced cast (`instanced_rays`; pairs in mesh order) taken as the per-mesh casts
+    take them: a ray hit by an earlier mesh of this cast takes a later mesh's hit only if that mesh's
+    sphere starts (sphere_start: along - radius) before the ray's hit and the hit lies within the backend's
+    far limit of it (`far_limits`: a later mesh wins a tie, as where two cars overlap). Writes obj, tri,
+    best (t0 + t) and pose_row (pose_of_pair)."""
+    taken = np.zeros(len(obj), np.bool_)
+    for m in range(len(near)):
+        if geom[m] < 0:
+            continue
+        i = rows[near[m]]
+        dist = t0[m] + t[m]
+        if taken[i] and (sphere_start[m] > best[i] or dist > min(best[i] * (1 + 1e-6) + 1e-4, 3.0e38)):
+            continue
+        obj[i], tri[i], best[i] = object_of_geometry[geom[m]], prim[m], dist
+        pose_row[i] = pose_of_pair[m]
+        taken[i] = True
