@@ -28,6 +28,7 @@ import numpy as np
 from dogflow.frame import RadarOrigin
 from sim.materials import radar_class_of
 from sim.motion import BodyMotion, spin_velocity_mps
+from sim.radar import spread
 from sim.radar.config import RadarConfig
 from sim.radar.detection import antenna_gain, mean_snr, patch_rcs_m2
 from sim.raycast.base import RayHits
@@ -337,7 +338,52 @@ def direct_scatterers(
     D = sgn(n . e_az) d_az e_az + sgn(n . e_el) d_el e_el (the direction in which range grows fastest), at
     p + R f (D + (n . D) / cos(theta) u) for k evenly spaced f in (-1/2, 1/2), so each keeps its own range,
     direction and exact velocity (hence Doppler), and neighbouring rays' sub-scatterers share cells.
+    Compiled per point (sim.radar.spread); `direct_scatterers_numpy` is its reference, equal bit for bit.
     """
+    if len(ret) == 0:
+        return empty_scatterers()
+    rot = state.world_R_sensor
+    k, scale, step = spread.patch_spread(
+        ret.ray,
+        ret.normal @ rot,  # sensor frame
+        ret.cos_incidence,
+        ret.range_m,
+        ret.snr,
+        fan.e_az,
+        fan.e_el,
+        fan.step_az_rad,
+        fan.step_el_rad,
+        fan.directions,
+        config.range_spread_max_m,
+        config.range_resolution_m,
+        10.0 ** (config.prune_snr_db / 10.0),
+        config.range_spread_max_subscatterers,
+    )
+    split = np.flatnonzero(k > 1)
+    if len(split) == 0:
+        return _direct_unsplit(ret)
+    rows, offset_s = spread.piece_offsets(split, k, scale, ret.range_m, step)
+    position, v_r, snr, parent = spread.pieces(
+        np.flatnonzero(k == 1),
+        rows,
+        k,
+        offset_s @ rot.T,
+        ret.position_m,
+        ret.velocity_mps,
+        ret.radial_velocity_mps,
+        ret.snr,
+        ret.object_index,
+        kin.angular_velocity_radps,
+        state.position_m,
+        state.velocity_mps,
+    )
+    return Scatterers(position, v_r, snr, np.full(len(snr), RadarOrigin.DIRECT, np.uint8), parent)
+
+
+def direct_scatterers_numpy(
+    config: RadarConfig, fan: Fan, state: SensorState, ret: SurfaceReturns, kin: Kinematics
+) -> Scatterers:
+    """The numpy reference of `direct_scatterers` (the same scatterers, bit for bit)."""
     n = len(ret)
     if n == 0:
         return empty_scatterers()
