@@ -20,6 +20,7 @@ each with its own direction and exact velocity, so range and Doppler stay couple
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from functools import lru_cache
 
@@ -28,7 +29,7 @@ import numpy as np
 from dogflow.frame import RadarOrigin
 from sim.materials import radar_class_of
 from sim.motion import BodyMotion, spin_velocity_mps
-from sim.radar import spread
+from sim.radar import kernels
 from sim.radar.config import RadarConfig
 from sim.radar.detection import antenna_gain, mean_snr, patch_rcs_m2
 from sim.raycast.base import RayHits
@@ -291,7 +292,62 @@ def surface_returns(
     """Hit patches with RCS, mean SNR and exact velocity; patches below `prune_snr_db` are dropped.
 
     Rays stopped by the ego's own body are occluded and give no patch (the mounting structure's echo is
-    not modelled as a detection)."""
+    not modelled as a detection). The patches' motion is compiled (sim.radar.kernels.patch_motion);
+    `surface_returns_numpy` is its reference, equal bit for bit."""
+    return _surface_returns(scene, config, fan, state, hits, kin, rain_rate_mmph, _patch_motion_compiled)
+
+
+def surface_returns_numpy(
+    scene: Scene,
+    config: RadarConfig,
+    fan: Fan,
+    state: SensorState,
+    hits: RayHits,
+    kin: Kinematics,
+    rain_rate_mmph: float,
+) -> SurfaceReturns:
+    """The numpy reference of `surface_returns` (the same patches, bit for bit)."""
+    return _surface_returns(scene, config, fan, state, hits, kin, rain_rate_mmph, _patch_motion_numpy)
+
+
+PatchMotion = Callable[[Array, Array, Array, SensorState, Kinematics], tuple[Array, Array, Array]]
+"""(range_m (H,), world directions u (H, 3), object_index (H,), sensor, kinematics) -> world hit points
+(H, 3), their exact velocity (H, 3) and v_r = (v - v_s) . u (H,)."""
+
+
+def _patch_motion_numpy(
+    range_m: Array, u: Array, object_index: Array, state: SensorState, kin: Kinematics
+) -> tuple[Array, Array, Array]:
+    position = state.position_m + range_m[:, None] * u
+    velocity = kin.point_velocity_mps(object_index, position)
+    return position, velocity, np.einsum("ij,ij->i", velocity - state.velocity_mps, u)
+
+
+def _patch_motion_compiled(
+    range_m: Array, u: Array, object_index: Array, state: SensorState, kin: Kinematics
+) -> tuple[Array, Array, Array]:
+    return kernels.patch_motion(
+        range_m,
+        u,
+        object_index,
+        np.ascontiguousarray(state.position_m),
+        state.velocity_mps,
+        kin.centre_m,
+        kin.velocity_mps,
+        kin.angular_velocity_radps,
+    )
+
+
+def _surface_returns(
+    scene: Scene,
+    config: RadarConfig,
+    fan: Fan,
+    state: SensorState,
+    hits: RayHits,
+    kin: Kinematics,
+    rain_rate_mmph: float,
+    motion: PatchMotion,
+) -> SurfaceReturns:
     own = scene.is_ego_body
     on_world = hits.hit & ~own[np.maximum(hits.object_index, 0)] if own.any() else hits.hit
     ray = np.flatnonzero(on_world & (hits.distance_m >= config.min_range_m))
@@ -304,20 +360,19 @@ def surface_returns(
     rcs = patch_rcs_m2(config, cls, cos_inc, fan.solid_angle_sr[ray] * r * r)
     gain = _pattern_gain(config)[ray]
     snr = mean_snr(config, rcs, r, None, None, 2.0 * r, rain_rate_mmph, pattern_gain=gain)
-    keep = snr >= 10.0 ** (config.prune_snr_db / 10.0)
+    keep = np.flatnonzero(snr >= 10.0 ** (config.prune_snr_db / 10.0))
     ray, r, cls, cos_inc, rcs, snr = ray[keep], r[keep], cls[keep], cos_inc[keep], rcs[keep], snr[keep]
     material = material[keep]
-    u = fan.directions[ray] @ state.world_R_sensor.T
-    position = state.position_m + r[:, None] * u
     obj = hits.object_index[ray]
-    velocity = kin.point_velocity_mps(obj, position)
-    v_r = np.einsum("ij,ij->i", velocity - state.velocity_mps, u)
+    position, velocity, v_r = motion(
+        r, np.take(fan.directions, ray, axis=0) @ state.world_R_sensor.T, obj, state, kin
+    )
     return SurfaceReturns(
         ray=ray.astype(np.int32),
         range_m=r,
         position_m=position,
         velocity_mps=velocity,
-        normal=hits.normal[ray],
+        normal=np.take(hits.normal, ray, axis=0),
         cos_incidence=cos_inc,
         radar_class=cls,
         material=material,
@@ -338,12 +393,12 @@ def direct_scatterers(
     D = sgn(n . e_az) d_az e_az + sgn(n . e_el) d_el e_el (the direction in which range grows fastest), at
     p + R f (D + (n . D) / cos(theta) u) for k evenly spaced f in (-1/2, 1/2), so each keeps its own range,
     direction and exact velocity (hence Doppler), and neighbouring rays' sub-scatterers share cells.
-    Compiled per point (sim.radar.spread); `direct_scatterers_numpy` is its reference, equal bit for bit.
+    Compiled per point (sim.radar.kernels); `direct_scatterers_numpy` is its reference, equal bit for bit.
     """
     if len(ret) == 0:
         return empty_scatterers()
     rot = state.world_R_sensor
-    k, scale, step = spread.patch_spread(
+    k, scale, step = kernels.patch_spread(
         ret.ray,
         ret.normal @ rot,  # sensor frame
         ret.cos_incidence,
@@ -362,8 +417,8 @@ def direct_scatterers(
     split = np.flatnonzero(k > 1)
     if len(split) == 0:
         return _direct_unsplit(ret)
-    rows, offset_s = spread.piece_offsets(split, k, scale, ret.range_m, step)
-    position, v_r, snr, parent = spread.pieces(
+    rows, offset_s = kernels.piece_offsets(split, k, scale, ret.range_m, step)
+    position, v_r, snr, parent = kernels.pieces(
         np.flatnonzero(k == 1),
         rows,
         k,

@@ -140,3 +140,42 @@ def pieces(
         power[o] = snr[p] / k[p]
         parent[o] = p
     return position, v_r, power, parent
+
+
+@numba.njit(cache=True, nogil=True)
+def patch_motion(
+    range_m: Array,
+    u: Array,
+    object_index: Array,
+    sensor_m: Array,
+    sensor_velocity_mps: Array,
+    centre_m: Array,
+    velocity_mps: Array,
+    angular_velocity_radps: Array,
+) -> tuple[Array, Array, Array]:  # pragma: no cover - compiled; checked against numpy
+    """Hit points p = s + R u (H, 3), their exact rigid-body velocity v_c + omega x (p - c) (H, 3) and
+    v_r = (v - v_s) . u (H,) (`scatterers._patch_motion_numpy`, the same operations in its order)."""
+    n = len(range_m)
+    position = np.empty((n, 3))
+    velocity = np.empty((n, 3))
+    v_r = np.empty(n)
+    dv = np.empty(3)
+    for i in range(n):
+        o = object_index[i]
+        w = angular_velocity_radps[o]
+        for c in range(3):
+            position[i, c] = sensor_m[c] + range_m[i] * u[i, c]
+        r0, r1, r2 = (
+            position[i, 0] - centre_m[o, 0],
+            position[i, 1] - centre_m[o, 1],
+            position[i, 2] - centre_m[o, 2],
+        )
+        if w[0] != 0.0 or w[1] != 0.0:  # np.cross, as spin_velocity_mps for tilted rows
+            spin = (w[1] * r2 - w[2] * r1, w[2] * r0 - w[0] * r2, w[0] * r1 - w[1] * r0)
+        else:  # yaw only: omega_z e_z x (p - c)
+            spin = (-w[2] * r1, w[2] * r0, 0.0)
+        for c in range(3):
+            velocity[i, c] = velocity_mps[o, c] + spin[c]
+            dv[c] = velocity[i, c] - sensor_velocity_mps[c]
+        v_r[i] = _dot3(dv, u[i])
+    return position, velocity, v_r

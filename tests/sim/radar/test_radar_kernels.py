@@ -1,6 +1,7 @@
-"""The compiled range spread (sim.radar.spread) equals its numpy reference bit for bit: on random patches
-(tilted and yaw-only spins, zero relative velocity, every piece count from 1 to the cap) and on every radar
-scan of library scenarios."""
+"""The compiled per-point passes (sim.radar.kernels) equal their numpy references bit for bit: the range
+spread on random patches (tilted and yaw-only spins, zero relative velocity, every piece count from 1 to the
+cap), and the surface patches and range spread of every radar scan of library scenarios, with the scene's
+own motion and with every object given a tilted spin."""
 
 import numpy as np
 import pytest
@@ -16,6 +17,8 @@ from sim.radar.scatterers import (
     direct_scatterers,
     direct_scatterers_numpy,
     fan_of,
+    surface_returns,
+    surface_returns_numpy,
 )
 from sim.raycast import make_caster
 from sim.rig import truckscenes_rig
@@ -23,8 +26,9 @@ from sim.rig import truckscenes_rig
 CFG = RadarConfig(range_spread_max_subscatterers=6, prune_snr_db=3.0)
 
 
-def _assert_same_bits(got: Scatterers, want: Scatterers) -> None:
-    for name in Scatterers.__dataclass_fields__:
+def _assert_same_bits(got: Scatterers | SurfaceReturns, want: Scatterers | SurfaceReturns) -> None:
+    assert type(got) is type(want)
+    for name in type(want).__dataclass_fields__:
         a, b = getattr(got, name), getattr(want, name)
         assert a.dtype == b.dtype and a.shape == b.shape, name
         assert a.tobytes() == b.tobytes(), name  # signed zeros included
@@ -83,17 +87,33 @@ def test_compiled_spread_equals_numpy_on_random_patches(seed):
 
 
 @pytest.mark.parametrize("name", ["highway_convoy", "multipath_walls"])
-def test_compiled_spread_equals_numpy_on_library_scans(name, monkeypatch):
+def test_compiled_patches_and_spread_equal_numpy_on_library_scans(name, monkeypatch):
     scene = build(parse_scenario(read_toml_document(resolve_scenario_path(name)), name)).scene
     compared = []
 
-    def both(*args):
-        got, want = direct_scatterers(*args), direct_scatterers_numpy(*args)
-        _assert_same_bits(got, want)
-        compared.append(len(want))
-        return got
+    def tilted(kin):  # every object pitching and rolling as well: the np.cross rows
+        omega = kin.angular_velocity_radps + np.array([0.02, -0.03, 0.1])
+        return Kinematics(kin.centre_m, kin.velocity_mps, omega)
 
-    monkeypatch.setattr(simulate, "direct_scatterers", both)
+    def patches(scene, config, fan, state, hits, kin, rain):
+        for k in (kin, tilted(kin)):
+            _assert_same_bits(
+                surface_returns(scene, config, fan, state, hits, k, rain),
+                surface_returns_numpy(scene, config, fan, state, hits, k, rain),
+            )
+        return surface_returns(scene, config, fan, state, hits, kin, rain)
+
+    def spread(config, fan, state, ret, kin):
+        for k in (kin, tilted(kin)):
+            _assert_same_bits(
+                direct_scatterers(config, fan, state, ret, k),
+                direct_scatterers_numpy(config, fan, state, ret, k),
+            )
+        compared.append(len(ret))
+        return direct_scatterers(config, fan, state, ret, kin)
+
+    monkeypatch.setattr(simulate, "surface_returns", patches)
+    monkeypatch.setattr(simulate, "direct_scatterers", spread)
     rig = truckscenes_rig()
     simulate.simulate_radars(
         scene, make_caster(scene), rig, 0.0, RadarConfig(), lambda i, s: np.random.default_rng([1, i, s])
