@@ -89,16 +89,67 @@ def merge(config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Arr
 
     range_m (N,), sensor-frame unit direction (N, 3), aliased v_meas_mps (N,), mean SNR (N,) linear.
     Cells come out in key order (range-major); ties for the dominant scatterer go to the later index.
-    The per-cell sums run in one compiled pass (`merge_numpy`: the numpy reference, equal bit for bit).
+    The cell keys and the per-cell sums run in compiled passes (`merge_numpy`: the numpy reference, equal
+    bit for bit).
     """
-    return _merge(config, range_m, direction, v_meas_mps, snr, _cell_sums_kernel)
+    return _merge(config, range_m, direction, v_meas_mps, snr, _keys_compiled, _cell_sums_kernel)
 
 
 def merge_numpy(
     config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Array, snr: Array
 ) -> Cells:
-    """The reference of `merge`: the per-cell sums by np.bincount and np.maximum.at."""
-    return _merge(config, range_m, direction, v_meas_mps, snr, _cell_sums_numpy)
+    """The reference of `merge`: the keys by numpy, the per-cell sums by np.bincount and np.maximum.at."""
+    return _merge(config, range_m, direction, v_meas_mps, snr, _keys_numpy, _cell_sums_numpy)
+
+
+CellKeys = Callable[[RadarConfig, Array, Array, Array, Array], Array]
+"""(config, range_m, sin_az, elevation_rad, v_meas_mps (N,)) -> (N,) int64 packed cell keys."""
+
+
+def _keys_numpy(config: RadarConfig, range_m: Array, sin_az: Array, el: Array, v_meas_mps: Array) -> Array:
+    return _pack(*_indices(config, range_m, sin_az, el, v_meas_mps))
+
+
+def _keys_compiled(config: RadarConfig, range_m: Array, sin_az: Array, el: Array, v_meas_mps: Array) -> Array:
+    return _keys_kernel(
+        np.asarray(range_m, dtype=np.float64),
+        sin_az,
+        el,
+        np.asarray(v_meas_mps, dtype=np.float64),
+        config.range_resolution_m,
+        float(np.deg2rad(config.azimuth_resolution_deg)),
+        float(np.deg2rad(config.elevation_resolution_deg)),
+        config.v_max_mps,
+        config.doppler_resolution_mps,
+        config.doppler_bins,
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _keys_kernel(
+    range_m: Array,
+    sin_az: Array,
+    el: Array,
+    v: Array,
+    d_r: float,
+    d_sin: float,
+    d_el: float,
+    v_max: float,
+    d_v: float,
+    bins: int,
+) -> Array:  # pragma: no cover - compiled; checked against numpy
+    # the divisions and floors of `_indices`, packed as `_pack` packs them
+    key = np.empty(len(range_m), dtype=np.int64)
+    for i in range(len(range_m)):
+        i_r = np.int64(np.floor(range_m[i] / d_r))
+        i_a = np.int64(np.floor(sin_az[i] / d_sin))
+        i_e = np.int64(np.floor(el[i] / d_el))
+        i_v = min(max(np.int64(np.floor((v[i] + v_max) / d_v)), 0), bins - 1)
+        k = i_r << (_AZIMUTH_BITS + _ELEVATION_BITS + _DOPPLER_BITS)
+        k |= (i_a + _OFFSET_A) << (_ELEVATION_BITS + _DOPPLER_BITS)
+        k |= (i_e + _OFFSET_E) << _DOPPLER_BITS
+        key[i] = k | i_v
+    return key
 
 
 CellSums = Callable[[Array, int, Array, Array, Array, Array], tuple[Array, Array, Array]]
@@ -107,7 +158,13 @@ CellSums = Callable[[Array, int, Array, Array, Array, Array], tuple[Array, Array
 
 
 def _merge(
-    config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Array, snr: Array, sums_of: CellSums
+    config: RadarConfig,
+    range_m: Array,
+    direction: Array,
+    v_meas_mps: Array,
+    snr: Array,
+    keys_of: CellKeys,
+    sums_of: CellSums,
 ) -> Cells:
     n = len(range_m)
     if n == 0:
@@ -117,7 +174,7 @@ def _merge(
     ux, uy, uz = direction[:, 0], direction[:, 1], direction[:, 2]
     sin_az = uy / np.maximum(np.hypot(ux, uy), 1e-300)
     el = np.arcsin(np.clip(uz, -1.0, 1.0))
-    keys = _pack(*_indices(config, range_m, sin_az, el, v_meas_mps))
+    keys = keys_of(config, range_m, sin_az, el, v_meas_mps)
     key, inv = np.unique(keys, return_inverse=True)
     sums, dominant, count = sums_of(
         inv,

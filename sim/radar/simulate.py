@@ -246,6 +246,8 @@ def _detect(job: _ScanJob, scattered: _Scattered, ghost_clear: Array) -> _Detect
 def _noise(job: _ScanJob) -> FalseAlarms:
     """CFAR false alarms on noise, then on rain, of one scan (sensor-frame geometry)."""
     fa = false_alarms(job.config, job.rng(STREAM_FALSE_ALARMS))
+    if job.rain_rate_mmph <= 0.0:
+        return fa  # no rain, no clutter: its stream is not even seeded (the others are independent of it)
     v_sensor = job.state.world_R_sensor.T @ job.state.velocity_mps
     rain = rain_clutter(job.config, job.rain_rate_mmph, v_sensor, job.rng(STREAM_RAIN_CLUTTER))
     return FalseAlarms(

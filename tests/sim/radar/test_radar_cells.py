@@ -5,6 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sim.radar import RadarConfig
+from sim.radar import cells as cells_module
 from sim.radar.cells import Cells, cell_indices, local_maxima, local_maxima_numpy, merge, merge_numpy, pack
 from sim.radar.measurement import accuracy_factor, alias, directions_of, geometry_of, in_coverage
 
@@ -211,3 +212,20 @@ def test_compiled_cell_merge_equals_the_numpy_reference_bit_for_bit():
     assert len(reference) < n / 5  # cells hold several returns each
     for name in Cells.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(compiled, name), getattr(reference, name), err_msg=name)
+
+
+def test_compiled_cell_keys_equal_the_numpy_keys_on_edges_and_beyond_the_doppler_range():
+    # values on cell edges (exact multiples), either side of them, negative angles, Doppler beyond +-v_max
+    rng = np.random.default_rng(4)
+    n = 5000
+    edges = rng.integers(-40, 40, n).astype(float)
+    r = np.abs(edges) * CFG.range_resolution_m + rng.choice([0.0, 1e-12, -1e-12], n)
+    sin_az = edges * np.deg2rad(CFG.azimuth_resolution_deg) + rng.choice([0.0, 1e-15], n)
+    el = -edges * np.deg2rad(CFG.elevation_resolution_deg) * 0.1
+    v = rng.uniform(-3.0, 3.0, n) * CFG.v_max_mps
+    compiled, reference = cells_module._keys_compiled, cells_module._keys_numpy
+    got, want = compiled(CFG, r, sin_az, el, v), reference(CFG, r, sin_az, el, v)
+    assert got.dtype == want.dtype == np.int64
+    np.testing.assert_array_equal(got, want)
+    doppler = want & ((1 << 17) - 1)
+    assert doppler.min() == 0 and doppler.max() == CFG.doppler_bins - 1  # both clips exercised
