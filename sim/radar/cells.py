@@ -262,8 +262,9 @@ def local_maxima(sorted_keys: Array, power: Array) -> Array:
 
     sorted_keys (D,) int64 strictly increasing keys of the detected cells, power (D,) their measured power.
     Peak search on the range-Doppler(-angle) spectrum: the weaker cells around a peak are its mainlobe.
-    Compiled: for each neighbour offset one merge pass over the sorted keys (O(26 D)); the same comparisons
-    as `local_maxima_numpy`, so the same result (tests/sim/radar/test_radar_cells.py).
+    Compiled: for each of the 9 (range, azimuth) neighbour rows one merge pass over the sorted keys, its
+    3 Doppler cells being consecutive keys (O(9 D)); the same comparisons as `local_maxima_numpy`, so the
+    same result (tests/sim/radar/test_radar_cells.py).
     """
     if len(sorted_keys) < 2:
         return np.ones(len(sorted_keys), dtype=bool)
@@ -272,22 +273,31 @@ def local_maxima(sorted_keys: Array, power: Array) -> Array:
     )
 
 
+_PEAK_ROWS = np.array(
+    [dr * _STEP_R + da * _STEP_A for dr in (-1, 0, 1) for da in (-1, 0, 1)], dtype=np.int64
+)  # the (range, azimuth) neighbours: each one's three Doppler cells are consecutive keys
+
+
 @numba.njit(cache=True, nogil=True)
 def _local_maxima_kernel(
     keys: Array, power: Array
 ) -> Array:  # pragma: no cover - compiled; checked against numpy
     d = len(keys)
     peak = np.ones(d, dtype=np.bool_)
-    for offset in _PEAK_OFFSETS:
-        k = 0  # keys[i] + offset grows with i: the match pointer only moves forward
+    for row in _PEAK_ROWS:
+        k = 0  # keys[i] + row - 1 grows with i: the match pointer only moves forward
         for i in range(d):
-            query = keys[i] + offset
-            while k < d and keys[k] < query:
+            lo = keys[i] + row - 1
+            while k < d and keys[k] < lo:
                 k += 1
             if k == d:
                 break
-            if keys[k] == query and (power[k] > power[i] or (power[k] == power[i] and offset < 0)):
-                peak[i] = False
+            j = k
+            while j < d and keys[j] <= lo + 2:  # Doppler offsets -1, 0, +1 of this row
+                offset = keys[j] - keys[i]
+                if offset != 0 and (power[j] > power[i] or (power[j] == power[i] and offset < 0)):
+                    peak[i] = False
+                j += 1
     return peak
 
 
