@@ -474,11 +474,19 @@ def ghost_candidates(
         mask = draws[slot, :n_planes] < planes.probability[None, :]
         mask &= unshaded[:, None] * 10.0 ** (-0.2 * planes.loss_db[None, :]) >= prune
         cand, plane = np.nonzero(mask)
-        target = returns.position_m[actor[cand]]
+        target = np.take(returns.position_m, actor[cand], axis=0)  # take, compress: fast 2-D row gathers
         keep, q, mirror_point, mirror_normal = specular_points(planes, plane, state.position_m, target)
         rows, plane = actor[cand[keep]], plane[keep]
-        mirror_point, mirror_normal = mirror_point[keep], mirror_normal[keep]
-        legs = Legs(state.scan_time_s, state.position_m, q[keep], target[keep])
+        mirror_point, mirror_normal = (
+            np.compress(keep, mirror_point, axis=0),
+            np.compress(keep, mirror_normal, axis=0),
+        )
+        legs = Legs(
+            state.scan_time_s,
+            state.position_m,
+            np.compress(keep, q, axis=0),
+            np.compress(keep, target, axis=0),
+        )
     along: list[Scatterers] = []
     cos_max = np.cos(np.deg2rad(mp.double_bounce_max_incidence_deg))
     db_gain = 10.0 ** (-mp.double_bounce_loss_db / 10.0)
@@ -509,7 +517,10 @@ def ghosts_of(
     ghosts. Parents index `returns`."""
     parts = list(candidates.along_ray)
     if clear.any():
-        mirror = candidates.mirror_point_m[clear], candidates.mirror_normal[clear]
+        mirror = (
+            np.compress(clear, candidates.mirror_point_m, axis=0),
+            np.compress(clear, candidates.mirror_normal, axis=0),
+        )
         image = _image_ghosts(
             config,
             state,
@@ -537,8 +548,8 @@ def _image_ghosts(
     """Image ghosts of patches `rows` (G,) in planes `plane` (G,), mirrored about the planes through
     mirror[0] (G, 3) with unit normal mirror[1] (G, 3)."""
     n = mirror[1]
-    image = mirror_points(ret.position_m[rows], mirror[0], n)
-    image_v = mirror_vectors(ret.velocity_mps[rows], n)
+    image = mirror_points(np.take(ret.position_m, rows, axis=0), mirror[0], n)
+    image_v = mirror_vectors(np.take(ret.velocity_mps, rows, axis=0), n)
     g = geometry_of(state.to_sensor(image))
     u_world = g.direction @ state.world_R_sensor.T
     v_r = np.einsum("ij,ij->i", image_v - state.velocity_mps, u_world)
@@ -559,7 +570,7 @@ def _along_ray(
     """Double bounce (extra_m None: range 2R, Doppler 2 v_r) or underbody (range R + extra, Doppler v_r)."""
     mp = config.multipath
     r = ret.range_m[rows]
-    u = (ret.position_m[rows] - state.position_m) / r[:, None]
+    u = (np.take(ret.position_m, rows, axis=0) - state.position_m) / r[:, None]
     if extra_m is None:
         apparent = 2.0 * r
         v_r = 2.0 * ret.radial_velocity_mps[rows]
@@ -610,7 +621,8 @@ def interference_candidates(
     draws = rng.random((d, 3))
     hit = eligible & (draws[:, 0] < mp.interference_probability)
     rows = np.flatnonzero(hit)
-    t, v, vr = true_position_m[rows], true_velocity_mps[rows], true_radial_velocity_mps[rows]
+    t, v = np.take(true_position_m, rows, axis=0), np.take(true_velocity_mps, rows, axis=0)
+    vr = true_radial_velocity_mps[rows]
     n_rows = len(rows)
     cand = np.empty((n_rows, len(planes) + 1))
     ok = np.ones((n_rows, len(planes) + 1), dtype=bool)

@@ -212,7 +212,7 @@ def _detect(job: _ScanJob, scattered: _Scattered, ghost_clear: Array) -> _Detect
     g = geometry_of(job.state.to_sensor(sc.position_m))
     keep = np.flatnonzero(in_coverage(cfg, g) & (sc.snr >= 10.0 ** (cfg.prune_snr_db / 10.0)))
     v_meas = alias(sc.radial_velocity_mps[keep], cfg.v_max_mps)
-    cells = merge(cfg, g.range_m[keep], g.direction[keep], v_meas, sc.snr[keep])
+    cells = merge(cfg, g.range_m[keep], np.take(g.direction, keep, axis=0), v_meas, sc.snr[keep])
     outcome = detect_cells(cfg, cells.snr, job.rng(STREAM_DETECTION))
     hit = np.flatnonzero(outcome.detected)
     if cfg.peak_search:
@@ -222,8 +222,8 @@ def _detect(job: _ScanJob, scattered: _Scattered, ghost_clear: Array) -> _Detect
     parent = sc.parent[dom]
     source = ret.instance_id[parent]
     v_true, p_true, vr_true = (
-        ret.velocity_mps[parent],
-        ret.position_m[parent],
+        np.take(ret.velocity_mps, parent, axis=0),  # take: 2-D row gathers, several times faster
+        np.take(ret.position_m, parent, axis=0),
         ret.radial_velocity_mps[parent],
     )
     eligible = (origin == RadarOrigin.DIRECT) & (source > 0)
@@ -309,10 +309,10 @@ def _report(job: _ScanJob, det: _Detected, interference_clear: Array) -> RadarDe
         radial_velocity_mps=v,
         instance_id=np.concatenate([instance, zi])[chosen],
         category=np.concatenate([category, np.zeros(nf, np.uint8)])[chosen],
-        velocity_mps=np.concatenate([det.velocity_mps, np.zeros((nf, 3))])[chosen],
+        velocity_mps=np.take(np.concatenate([det.velocity_mps, np.zeros((nf, 3))]), chosen, axis=0),
         origin=np.concatenate([origin, np.full(nf, RadarOrigin.NOISE, np.uint8)])[chosen],
         source_instance=np.concatenate([det.source, zi])[chosen].astype(np.int32),
-        true_position_m=np.concatenate([det.position_m, np.full((nf, 3), np.nan)])[chosen],
+        true_position_m=np.take(np.concatenate([det.position_m, np.full((nf, 3), np.nan)]), chosen, axis=0),
     )
 
 
