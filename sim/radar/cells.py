@@ -102,16 +102,23 @@ def merge_numpy(
     return _merge(config, range_m, direction, v_meas_mps, snr, _keys_numpy, _cell_sums_numpy)
 
 
-CellKeys = Callable[[RadarConfig, Array, Array, Array, Array], Array]
-"""(config, range_m, sin_az, elevation_rad, v_meas_mps (N,)) -> (N,) int64 packed cell keys."""
+CellKeys = Callable[[RadarConfig, Array, Array, Array, Array], tuple[Array, Array]]
+"""(config, range_m, sin_az, elevation_rad, v_meas_mps (N,)) -> the occupied cells' packed keys (C,) int64
+in increasing order and the cell of each return (N,) int64 (np.unique with return_inverse)."""
 
 
-def _keys_numpy(config: RadarConfig, range_m: Array, sin_az: Array, el: Array, v_meas_mps: Array) -> Array:
-    return _pack(*_indices(config, range_m, sin_az, el, v_meas_mps))
+def _keys_numpy(
+    config: RadarConfig, range_m: Array, sin_az: Array, el: Array, v_meas_mps: Array
+) -> tuple[Array, Array]:
+    keys = _pack(*_indices(config, range_m, sin_az, el, v_meas_mps))
+    key, inv = np.unique(keys, return_inverse=True)
+    return key, inv.astype(np.int64, copy=False)
 
 
-def _keys_compiled(config: RadarConfig, range_m: Array, sin_az: Array, el: Array, v_meas_mps: Array) -> Array:
-    return _keys_kernel(
+def _keys_compiled(
+    config: RadarConfig, range_m: Array, sin_az: Array, el: Array, v_meas_mps: Array
+) -> tuple[Array, Array]:
+    keys = _keys_kernel(
         np.asarray(range_m, dtype=np.float64),
         sin_az,
         el,
@@ -123,6 +130,23 @@ def _keys_compiled(config: RadarConfig, range_m: Array, sin_az: Array, el: Array
         config.doppler_resolution_mps,
         config.doppler_bins,
     )
+    return _unique_kernel(keys, np.argsort(keys))
+
+
+@numba.njit(cache=True, nogil=True)
+def _unique_kernel(keys: Array, order: Array) -> tuple[Array, Array]:  # pragma: no cover - compiled
+    # walk the keys in sorted order: a new cell at every change of key (np.unique's result, any sort order)
+    n = len(keys)
+    unique = np.empty(n, dtype=np.int64)
+    inverse = np.empty(n, dtype=np.int64)
+    c = -1
+    for j in range(n):
+        i = order[j]
+        if c < 0 or keys[i] != unique[c]:
+            c += 1
+            unique[c] = keys[i]
+        inverse[i] = c
+    return unique[: c + 1].copy(), inverse
 
 
 @numba.njit(cache=True, nogil=True)
@@ -174,8 +198,7 @@ def _merge(
     ux, uy, uz = direction[:, 0], direction[:, 1], direction[:, 2]
     sin_az = uy / np.maximum(np.hypot(ux, uy), 1e-300)
     el = np.arcsin(np.clip(uz, -1.0, 1.0))
-    keys = keys_of(config, range_m, sin_az, el, v_meas_mps)
-    key, inv = np.unique(keys, return_inverse=True)
+    key, inv = keys_of(config, range_m, sin_az, el, v_meas_mps)
     sums, dominant, count = sums_of(
         inv,
         len(key),

@@ -214,7 +214,7 @@ def test_compiled_cell_merge_equals_the_numpy_reference_bit_for_bit():
         np.testing.assert_array_equal(getattr(compiled, name), getattr(reference, name), err_msg=name)
 
 
-def test_compiled_cell_keys_equal_the_numpy_keys_on_edges_and_beyond_the_doppler_range():
+def test_compiled_cells_of_returns_equal_numpy_on_edges_and_beyond_the_doppler_range():
     # values on cell edges (exact multiples), either side of them, negative angles, Doppler beyond +-v_max
     rng = np.random.default_rng(4)
     n = 5000
@@ -224,8 +224,10 @@ def test_compiled_cell_keys_equal_the_numpy_keys_on_edges_and_beyond_the_doppler
     el = -edges * np.deg2rad(CFG.elevation_resolution_deg) * 0.1
     v = rng.uniform(-3.0, 3.0, n) * CFG.v_max_mps
     compiled, reference = cells_module._keys_compiled, cells_module._keys_numpy
-    got, want = compiled(CFG, r, sin_az, el, v), reference(CFG, r, sin_az, el, v)
-    assert got.dtype == want.dtype == np.int64
+    (got, got_cell), (want, want_cell) = compiled(CFG, r, sin_az, el, v), reference(CFG, r, sin_az, el, v)
+    assert got.dtype == want.dtype == got_cell.dtype == want_cell.dtype == np.int64
     np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(got_cell, want_cell)
+    assert len(want) < n / 2 and np.all(np.diff(want) > 0)  # shared cells; keys strictly increasing
     doppler = want & ((1 << 17) - 1)
     assert doppler.min() == 0 and doppler.max() == CFG.doppler_bins - 1  # both clips exercised
