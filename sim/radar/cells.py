@@ -89,16 +89,91 @@ def merge(config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Arr
 
     range_m (N,), sensor-frame unit direction (N, 3), aliased v_meas_mps (N,), mean SNR (N,) linear.
     Cells come out in key order (range-major); ties for the dominant scatterer go to the later index.
-    The per-cell sums run in one compiled pass (`merge_numpy`: the numpy reference, equal bit for bit).
+    The cell keys and the per-cell sums run in compiled passes (`merge_numpy`: the numpy reference, equal
+    bit for bit).
     """
-    return _merge(config, range_m, direction, v_meas_mps, snr, _cell_sums_kernel)
+    return _merge(config, range_m, direction, v_meas_mps, snr, _keys_compiled, _cell_sums_kernel)
 
 
 def merge_numpy(
     config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Array, snr: Array
 ) -> Cells:
-    """The reference of `merge`: the per-cell sums by np.bincount and np.maximum.at."""
-    return _merge(config, range_m, direction, v_meas_mps, snr, _cell_sums_numpy)
+    """The reference of `merge`: the keys by numpy, the per-cell sums by np.bincount and np.maximum.at."""
+    return _merge(config, range_m, direction, v_meas_mps, snr, _keys_numpy, _cell_sums_numpy)
+
+
+CellKeys = Callable[[RadarConfig, Array, Array, Array, Array], tuple[Array, Array]]
+"""(config, range_m, sin_az, elevation_rad, v_meas_mps (N,)) -> the occupied cells' packed keys (C,) int64
+in increasing order and the cell of each return (N,) int64 (np.unique with return_inverse)."""
+
+
+def _keys_numpy(
+    config: RadarConfig, range_m: Array, sin_az: Array, el: Array, v_meas_mps: Array
+) -> tuple[Array, Array]:
+    keys = _pack(*_indices(config, range_m, sin_az, el, v_meas_mps))
+    key, inv = np.unique(keys, return_inverse=True)
+    return key, inv.astype(np.int64, copy=False)
+
+
+def _keys_compiled(
+    config: RadarConfig, range_m: Array, sin_az: Array, el: Array, v_meas_mps: Array
+) -> tuple[Array, Array]:
+    keys = _keys_kernel(
+        np.asarray(range_m, dtype=np.float64),
+        sin_az,
+        el,
+        np.asarray(v_meas_mps, dtype=np.float64),
+        config.range_resolution_m,
+        float(np.deg2rad(config.azimuth_resolution_deg)),
+        float(np.deg2rad(config.elevation_resolution_deg)),
+        config.v_max_mps,
+        config.doppler_resolution_mps,
+        config.doppler_bins,
+    )
+    return _unique_kernel(keys, np.argsort(keys))
+
+
+@numba.njit(cache=True, nogil=True)
+def _unique_kernel(keys: Array, order: Array) -> tuple[Array, Array]:  # pragma: no cover - compiled
+    # walk the keys in sorted order: a new cell at every change of key (np.unique's result, any sort order)
+    n = len(keys)
+    unique = np.empty(n, dtype=np.int64)
+    inverse = np.empty(n, dtype=np.int64)
+    c = -1
+    for j in range(n):
+        i = order[j]
+        if c < 0 or keys[i] != unique[c]:
+            c += 1
+            unique[c] = keys[i]
+        inverse[i] = c
+    return unique[: c + 1].copy(), inverse
+
+
+@numba.njit(cache=True, nogil=True)
+def _keys_kernel(
+    range_m: Array,
+    sin_az: Array,
+    el: Array,
+    v: Array,
+    d_r: float,
+    d_sin: float,
+    d_el: float,
+    v_max: float,
+    d_v: float,
+    bins: int,
+) -> Array:  # pragma: no cover - compiled; checked against numpy
+    # the divisions and floors of `_indices`, packed as `_pack` packs them
+    key = np.empty(len(range_m), dtype=np.int64)
+    for i in range(len(range_m)):
+        i_r = np.int64(np.floor(range_m[i] / d_r))
+        i_a = np.int64(np.floor(sin_az[i] / d_sin))
+        i_e = np.int64(np.floor(el[i] / d_el))
+        i_v = np.int64(min(max(np.floor((v[i] + v_max) / d_v), 0.0), bins - 1.0))
+        k = i_r << (_AZIMUTH_BITS + _ELEVATION_BITS + _DOPPLER_BITS)
+        k |= (i_a + _OFFSET_A) << (_ELEVATION_BITS + _DOPPLER_BITS)
+        k |= (i_e + _OFFSET_E) << _DOPPLER_BITS
+        key[i] = k | i_v
+    return key
 
 
 CellSums = Callable[[Array, int, Array, Array, Array, Array], tuple[Array, Array, Array]]
@@ -107,7 +182,13 @@ CellSums = Callable[[Array, int, Array, Array, Array, Array], tuple[Array, Array
 
 
 def _merge(
-    config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Array, snr: Array, sums_of: CellSums
+    config: RadarConfig,
+    range_m: Array,
+    direction: Array,
+    v_meas_mps: Array,
+    snr: Array,
+    keys_of: CellKeys,
+    sums_of: CellSums,
 ) -> Cells:
     n = len(range_m)
     if n == 0:
@@ -117,8 +198,7 @@ def _merge(
     ux, uy, uz = direction[:, 0], direction[:, 1], direction[:, 2]
     sin_az = uy / np.maximum(np.hypot(ux, uy), 1e-300)
     el = np.arcsin(np.clip(uz, -1.0, 1.0))
-    keys = _pack(*_indices(config, range_m, sin_az, el, v_meas_mps))
-    key, inv = np.unique(keys, return_inverse=True)
+    key, inv = keys_of(config, range_m, sin_az, el, v_meas_mps)
     sums, dominant, count = sums_of(
         inv,
         len(key),
@@ -205,8 +285,9 @@ def local_maxima(sorted_keys: Array, power: Array) -> Array:
 
     sorted_keys (D,) int64 strictly increasing keys of the detected cells, power (D,) their measured power.
     Peak search on the range-Doppler(-angle) spectrum: the weaker cells around a peak are its mainlobe.
-    Compiled: for each neighbour offset one merge pass over the sorted keys (O(26 D)); the same comparisons
-    as `local_maxima_numpy`, so the same result (tests/sim/radar/test_radar_cells.py).
+    Compiled: for each of the 9 (range, azimuth) neighbour rows one merge pass over the sorted keys, its
+    3 Doppler cells being consecutive keys (O(9 D)); the same comparisons as `local_maxima_numpy`, so the
+    same result (tests/sim/radar/test_radar_cells.py).
     """
     if len(sorted_keys) < 2:
         return np.ones(len(sorted_keys), dtype=bool)
@@ -215,22 +296,31 @@ def local_maxima(sorted_keys: Array, power: Array) -> Array:
     )
 
 
+_PEAK_ROWS = np.array(
+    [dr * _STEP_R + da * _STEP_A for dr in (-1, 0, 1) for da in (-1, 0, 1)], dtype=np.int64
+)  # the (range, azimuth) neighbours: each one's three Doppler cells are consecutive keys
+
+
 @numba.njit(cache=True, nogil=True)
 def _local_maxima_kernel(
     keys: Array, power: Array
 ) -> Array:  # pragma: no cover - compiled; checked against numpy
     d = len(keys)
     peak = np.ones(d, dtype=np.bool_)
-    for offset in _PEAK_OFFSETS:
-        k = 0  # keys[i] + offset grows with i: the match pointer only moves forward
+    for row in _PEAK_ROWS:
+        k = 0  # keys[i] + row - 1 grows with i: the match pointer only moves forward
         for i in range(d):
-            query = keys[i] + offset
-            while k < d and keys[k] < query:
+            lo = keys[i] + row - 1
+            while k < d and keys[k] < lo:
                 k += 1
             if k == d:
                 break
-            if keys[k] == query and (power[k] > power[i] or (power[k] == power[i] and offset < 0)):
-                peak[i] = False
+            j = k
+            while j < d and keys[j] <= lo + 2:  # Doppler offsets -1, 0, +1 of this row
+                offset = keys[j] - keys[i]
+                if offset != 0 and (power[j] > power[i] or (power[j] == power[i] and offset < 0)):
+                    peak[i] = False
+                j += 1
     return peak
 
 
