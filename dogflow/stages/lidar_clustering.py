@@ -18,6 +18,7 @@ from scipy.sparse.csgraph import connected_components
 from dogflow.config import LidarClusteringConfig
 from dogflow.neighbours import Backend, nearest
 from dogflow.stages.association import associate
+from dogflow.stages.hdbscan_exact import exact_single_linkage
 from dogflow.stages.hdbscan_tree import labels_from_linkage, single_linkage
 
 Array = np.ndarray
@@ -92,6 +93,7 @@ def _hdbscan_labels(features: Array, config: LidarClusteringConfig, anchor: bool
         config.min_samples,
         config.cluster_selection_epsilon_m,
         config.extraction,
+        config.spanning_tree,
         anchor,
     )
     if key in _MEMO:
@@ -123,7 +125,11 @@ def _hdbscan_fit(features: Array, config: LidarClusteringConfig, anchor: bool) -
     # the package drops non-finite rows and uses Prim's tree above 60 dimensions: only finite, low-dimensional
     # input takes its Boruvka routine, which the compiled extraction reads
     compiled = config.extraction == "compiled" and x.shape[1] <= 60 and bool(np.isfinite(x).all())
-    linkage = single_linkage(x, config.min_samples or config.min_cluster_size) if compiled else None
+    exact = config.spanning_tree == "exact"
+    min_samples = config.min_samples or config.min_cluster_size
+    linkage = None
+    if compiled:
+        linkage = exact_single_linkage(x, min_samples) if exact else single_linkage(x, min_samples)
     if linkage is not None:
         labels = labels_from_linkage(linkage, config.min_cluster_size, config.cluster_selection_epsilon_m)
     else:  # the reference, or an `hdbscan` without the private spanning-tree routine
@@ -131,6 +137,7 @@ def _hdbscan_fit(features: Array, config: LidarClusteringConfig, anchor: bool) -
             min_cluster_size=config.min_cluster_size,
             min_samples=config.min_samples,
             cluster_selection_epsilon=config.cluster_selection_epsilon_m,
+            approx_min_span_tree=not exact,
             core_dist_n_jobs=1,
         ).fit_predict(x)
     labels = np.asarray(labels[:n], np.int64)

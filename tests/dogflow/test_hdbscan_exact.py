@@ -1,0 +1,170 @@
+"""The compiled exact spanning tree (`lidar.spanning_tree = "exact"`) is the `hdbscan` package's exact-MST
+mode bit for bit: its single-linkage tree (`_hdbscan_boruvka_kdtree(..., approx_min_span_tree=False)`, the
+independent expectation) and its labels (`HDBSCAN(approx_min_span_tree=False).fit_predict`), on random
+blobs, rounded and duplicated points (ties everywhere), lattices, 4-D features, min_samples unset and set,
+ε = 0 and > 0; its total weight is that of a minimum spanning tree of the dense mutual-reachability graph
+(scipy); its neighbour search is a brute-force sort."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import hdbscan
+import numpy as np
+import pytest
+from hdbscan.hdbscan_ import _hdbscan_boruvka_kdtree
+from scipy.sparse.csgraph import minimum_spanning_tree
+from scipy.spatial.distance import cdist
+from sklearn.neighbors import KDTree
+
+import dogflow.stages.hdbscan_exact as he
+import dogflow.stages.lidar_clustering as lc
+from dogflow.config import LidarClusteringConfig
+from dogflow.stages.hdbscan_exact import exact_single_linkage
+
+
+def _package_linkage(x: np.ndarray, min_samples: int) -> np.ndarray:
+    linkage, _ = _hdbscan_boruvka_kdtree(
+        x,
+        min_samples=min(min_samples, len(x) - 1),
+        alpha=1.0,
+        metric="euclidean",
+        p=None,
+        leaf_size=40,
+        approx_min_span_tree=False,
+        gen_min_span_tree=False,
+        core_dist_n_jobs=1,
+    )
+    return linkage
+
+
+def _package_labels(x: np.ndarray, mcs: int, ms: int | None, eps: float) -> np.ndarray:
+    return hdbscan.HDBSCAN(
+        min_cluster_size=mcs,
+        min_samples=ms,
+        cluster_selection_epsilon=eps,
+        approx_min_span_tree=False,
+        core_dist_n_jobs=1,
+    ).fit_predict(x)
+
+
+def _blobs(rng: np.random.Generator, n: int, k: int, dim: int = 3) -> np.ndarray:
+    centres = rng.normal(0.0, 6.0, (k, dim))
+    spread = rng.uniform(0.1, 1.5, k)
+    which = rng.integers(0, k, n)
+    return centres[which] + rng.normal(0.0, 1.0, (n, dim)) * spread[which, None]
+
+
+def _lattice() -> np.ndarray:
+    g = np.stack(np.meshgrid(np.arange(7.0), np.arange(6.0), np.arange(3.0)), -1).reshape(-1, 3)
+    return np.vstack([g, g + np.array([20.0, 0.0, 0.0]), g[:9] + np.array([0.0, 40.0, 0.0])])
+
+
+def _inputs(rng: np.random.Generator) -> list[np.ndarray]:
+    blobs = [_blobs(rng, int(rng.integers(20, 1500)), int(rng.integers(1, 9))) for _ in range(3)]
+    rounded = np.round(_blobs(rng, 800, 4), 1)  # many equal distances
+    duplicated = np.vstack([rounded, rounded[:300]])  # zero distances, whole duplicated subsets
+    return [*blobs, rounded, duplicated, _lattice(), _blobs(rng, 700, 5, dim=4)]
+
+
+@pytest.mark.parametrize("ms", [1, 2, 5, 9])
+def test_linkage_is_the_packages_exact_linkage_bit_for_bit(ms):
+    rng = np.random.default_rng(ms)
+    for x in _inputs(rng):
+        np.testing.assert_array_equal(exact_single_linkage(x, ms), _package_linkage(x, ms))
+
+
+@pytest.mark.parametrize("eps", [0.0, 0.9])
+@pytest.mark.parametrize("ms", [None, 3])
+def test_stage_labels_are_the_packages_exact_mode_labels(eps, ms, monkeypatch):
+    """cluster_lidar with spanning_tree "exact", compiled extraction and the reference (package) fit."""
+    monkeypatch.setattr(lc, "_MEMO", type(lc._MEMO)())
+    rng = np.random.default_rng(17 + (ms or 0))
+    for x in _inputs(rng):
+        every = np.ones(len(x), bool)
+        cfg = LidarClusteringConfig(
+            min_samples=ms,
+            cluster_selection_epsilon_m=eps,
+            spanning_tree="exact",
+            use_intensity_feature=False,
+        )
+        expected = _package_labels(x[:, :3], 5, ms, eps)
+        compiled = lc.cluster_lidar(x[:, :3], np.zeros(len(x)), every, every, cfg)
+        reference = lc.cluster_lidar(
+            x[:, :3], np.zeros(len(x)), every, every, replace(cfg, extraction="package")
+        )
+        np.testing.assert_array_equal(compiled, expected)
+        np.testing.assert_array_equal(reference, expected)
+
+
+def test_approximate_and_exact_are_told_apart_by_the_memo(monkeypatch):
+    """The memo keys on the spanning tree: the exact labels are not served from an approximate run."""
+    monkeypatch.setattr(lc, "_MEMO", type(lc._MEMO)())
+    rng = np.random.default_rng(8)
+    x = _blobs(rng, 3000, 20)
+    every = np.ones(len(x), bool)
+    cfg = LidarClusteringConfig(cluster_selection_epsilon_m=0.0)
+    approx = lc.cluster_lidar(x, np.zeros(len(x)), every, every, cfg)
+    exact = lc.cluster_lidar(x, np.zeros(len(x)), every, every, replace(cfg, spanning_tree="exact"))
+    np.testing.assert_array_equal(approx, _package_labels_approx(x))
+    np.testing.assert_array_equal(exact, _package_labels(x, 5, None, 0.0))
+
+
+def _package_labels_approx(x: np.ndarray) -> np.ndarray:
+    return hdbscan.HDBSCAN(min_cluster_size=5, cluster_selection_epsilon=0.0, core_dist_n_jobs=1).fit_predict(
+        x
+    )
+
+
+def test_tree_weight_is_the_dense_minimum_spanning_trees():
+    """The definition, computed independently: core distance = distance to the min_samples-th neighbour
+    counting the point itself; a minimum spanning tree of max(core_p, core_q, |p - q|) over all pairs
+    (scipy, dense). Its weights, sorted, are the tree's; the tree spans every point."""
+    rng = np.random.default_rng(23)
+    for ms in (1, 4, 7):
+        x = _blobs(rng, 600, 5)
+        d = cdist(x, x)
+        core = np.sort(d, axis=1)[:, ms]
+        mr = np.maximum(d, np.maximum(core[:, None], core[None, :]))
+        np.fill_diagonal(mr, 0.0)  # continuous data: no zero off-diagonal weight for scipy to drop
+        dense = np.sort(minimum_spanning_tree(mr).data)
+        linkage = exact_single_linkage(x, ms)
+        np.testing.assert_allclose(np.sort(linkage[:, 2]), dense, rtol=1e-12)
+        assert linkage[-1, 3] == len(x)  # the last merge holds every point
+
+
+def test_neighbours_are_the_brute_force_k_nearest():
+    """The neighbour search against numpy's full distance matrix, ordered by (squared distance, index)."""
+    rng = np.random.default_rng(4)
+    for x in (_blobs(rng, 900, 6), np.round(_blobs(rng, 500, 3)), _lattice()):
+        _, idx_array, node_data, node_bounds = KDTree(x, leaf_size=13).get_arrays()
+        arrays = (
+            np.asarray(idx_array, np.int64),
+            np.asarray(node_data["idx_start"], np.int64),
+            np.asarray(node_data["idx_end"], np.int64),
+            np.asarray(node_data["is_leaf"], np.bool_),
+            np.asarray(node_data["radius"], np.float64),
+            np.ascontiguousarray(node_bounds),
+        )
+        idx, rdist = he._knn(np.ascontiguousarray(x), *arrays, 7)
+        full = ((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)
+        order = np.lexsort((np.broadcast_to(np.arange(len(x)), full.shape), full), axis=1)[:, :7]
+        np.testing.assert_array_equal(idx, order)
+        np.testing.assert_array_equal(rdist, np.take_along_axis(full, order, axis=1))
+
+
+def test_equal_distances_take_the_packages_neighbour_order(monkeypatch):
+    """Continuous data takes the compiled neighbour search; a lattice (equal distances that could order the
+    first Boruvka round) takes the package's query, and both give the package's tree."""
+    calls: list[bool] = []
+    original = he._order_matters
+
+    def recorded(idx: np.ndarray, rdist: np.ndarray, k: int) -> bool:
+        calls.append(original(idx, rdist, k))
+        return calls[-1]
+
+    monkeypatch.setattr(he, "_order_matters", recorded)
+    rng = np.random.default_rng(9)
+    for x in (_blobs(rng, 800, 4), _lattice()):
+        np.testing.assert_array_equal(exact_single_linkage(x, 5), _package_linkage(x, 5))
+    assert calls == [False, True]
