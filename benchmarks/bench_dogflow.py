@@ -9,7 +9,9 @@ segmentation per pair: the next scan's). The script prints per stage the best wa
 their ratio and whether every array that stage produces is bit-identical; the stages other than HDBSCAN
 together; the whole pair against the `hdbscan` package's own time on that pair's clustering input, the
 part of it the pipeline keeps (its spanning tree: the floor now) and whether its labels are the
-pipeline's; a rerun that finds the labels memoised; whether every array of the two outputs is
+pipeline's; `lidar.spanning_tree`: the compiled exact tree against the package's exact and approximate
+trees and the whole pair with either tree (alternated), and whether the exact labels are the package's
+exact-mode labels; a rerun that finds the labels memoised; whether every array of the two outputs is
 bit-identical (and any difference). It never asserts a time. On a shared machine take the ratios, not the
 absolute times.
 
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
@@ -35,6 +38,7 @@ import dogflow.stages.lidar_clustering as lidar_clustering
 from dogflow.config import DoGFlowConfig, preset
 from dogflow.pipeline import FlowEstimate, StageTimer, estimate_flow
 from dogflow.stages.ground import remove_ground
+from dogflow.stages.hdbscan_exact import exact_single_linkage
 from dogflow.stages.hdbscan_tree import single_linkage
 
 HDBSCAN = "8 HDBSCAN"
@@ -112,6 +116,77 @@ def _hdbscan_floor(pair, cfg: DoGFlowConfig, est: FlowEstimate, repeat: int) -> 
         tree = min(tree, time.perf_counter() - start)
     same = cfg.lidar.scope == "all" and np.array_equal(labels, est.cluster_label[idx])
     return fit, tree, same
+
+
+def _spanning_trees(pair, cfg: DoGFlowConfig, repeat: int, ground) -> None:
+    """`lidar.spanning_tree`: on this pair's clustering input, the compiled exact tree, the package's exact
+    mode (`approx_min_span_tree=False`) and its approximate tree (the default), alternated, best of
+    `repeat`; then the whole pair with either tree, alternated; whether the exact pipeline's labels are the
+    package's exact-mode `fit_predict` labels bit for bit, and how many points the two trees label apart."""
+    import hdbscan
+    from hdbscan.hdbscan_ import _hdbscan_boruvka_kdtree
+
+    exact_cfg = dataclasses.replace(cfg, lidar=dataclasses.replace(cfg.lidar, spanning_tree="exact"))
+    approx_cfg = dataclasses.replace(cfg, lidar=dataclasses.replace(cfg.lidar, spanning_tree="approximate"))
+    est = estimate_flow(pair, exact_cfg, current_ground=ground)
+    idx = np.flatnonzero(est.cluster_input)
+    x = pair.current.lidar.points_m[idx]
+    if cfg.lidar.use_intensity_feature:
+        x = np.column_stack([x, pair.current.lidar.intensity[idx].astype(np.float64)])
+    x = np.ascontiguousarray(x, np.float64)
+    ms = cfg.lidar.min_samples or cfg.lidar.min_cluster_size
+
+    def package_tree(approx: bool) -> None:
+        _hdbscan_boruvka_kdtree(
+            x, min_samples=ms, alpha=1.0, metric="euclidean", p=None, leaf_size=40,
+            approx_min_span_tree=approx, gen_min_span_tree=False, core_dist_n_jobs=1,
+        )  # fmt: skip
+
+    def pipeline(c: DoGFlowConfig) -> None:
+        lidar_clustering._MEMO.clear()
+        estimate_flow(pair, c, current_ground=ground)
+
+    runs = {
+        "compiled exact tree": lambda: exact_single_linkage(x, ms),
+        "package exact tree": lambda: package_tree(False),
+        "package approximate tree": lambda: package_tree(True),
+        "pair, exact tree": lambda: pipeline(exact_cfg),
+        "pair, approximate tree": lambda: pipeline(approx_cfg),
+    }
+    best = dict.fromkeys(runs, np.inf)
+    for _ in range(repeat):
+        for name, run in runs.items():
+            start = time.perf_counter()
+            run()
+            best[name] = min(best[name], time.perf_counter() - start)
+    package = hdbscan.HDBSCAN(
+        min_cluster_size=cfg.lidar.min_cluster_size,
+        min_samples=cfg.lidar.min_samples,
+        cluster_selection_epsilon=cfg.lidar.cluster_selection_epsilon_m,
+        approx_min_span_tree=False,
+        core_dist_n_jobs=1,
+    ).fit_predict(x)
+    same = cfg.lidar.scope == "all" and np.array_equal(package, est.cluster_label[idx])
+    lidar_clustering._MEMO.clear()
+    approx = estimate_flow(pair, approx_cfg, current_ground=ground)
+    apart = int((approx.cluster_label != est.cluster_label).sum())
+    print(
+        f"spanning tree on this input (alternated, best of {repeat}, load {os.getloadavg()[0]:.1f}): "
+        + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in best.items())
+    )
+    print(
+        f"  compiled exact / package exact {best['compiled exact tree'] / best['package exact tree']:.2f}, "
+        f"/ package approximate {best['compiled exact tree'] / best['package approximate tree']:.2f}; "
+        f"exact-tree labels {'bit-identical to' if same else 'DIFFER from'} the package's exact mode; "
+        f"{apart} of {len(idx)} points labelled differently by the two trees; mean EPE on moving points "
+        f"approximate / exact {_moving_epe(pair, approx):.4f} / {_moving_epe(pair, est):.4f} m"
+    )
+
+
+def _moving_epe(pair, est: FlowEstimate) -> float:
+    tr = pair.current.truth
+    moving = tr.instance_id > 0
+    return float(np.linalg.norm(est.flow_m - tr.flow_m, axis=1)[moving].mean())
 
 
 def _run(pair, cfg, repeat: int, ground) -> tuple[FlowEstimate, dict[str, float], float]:
@@ -229,6 +304,7 @@ def main() -> None:
                 f"{tree * 1e3:.1f} ms (kept by the pipeline); its labels "
                 f"{'bit-identical to' if labels_same else 'NOT compared with / differ from'} the pipeline's"
             )
+            _spanning_trees(pair, cfg, args.repeat, ground)
             print(
                 f"rerun with memoised labels {rerun * 1e3:.1f} ms, "
                 f"flow {'bit-identical' if same else 'DIFFERS'}"

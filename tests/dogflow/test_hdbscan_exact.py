@@ -21,6 +21,7 @@ import dogflow.stages.hdbscan_exact as he
 import dogflow.stages.lidar_clustering as lc
 from dogflow.config import LidarClusteringConfig
 from dogflow.stages.hdbscan_exact import exact_single_linkage
+from dogflow.stages.hdbscan_tree import labels_from_linkage
 
 
 def _package_linkage(x: np.ndarray, min_samples: int) -> np.ndarray:
@@ -168,3 +169,40 @@ def test_equal_distances_take_the_packages_neighbour_order(monkeypatch):
     for x in (_blobs(rng, 800, 4), _lattice()):
         np.testing.assert_array_equal(exact_single_linkage(x, 5), _package_linkage(x, 5))
     assert calls == [False, True]
+
+
+def test_anchored_scope_with_the_exact_tree_equals_the_package_fit(monkeypatch):
+    """Scope "relevant" adds a far anchor line (equal spacings: the package's neighbour query decides)."""
+    monkeypatch.setattr(lc, "_MEMO", type(lc._MEMO)())
+    rng = np.random.default_rng(5)
+    pts = _blobs(rng, 1500, 12)
+    cluster_input = rng.uniform(size=len(pts)) < 0.9
+    seed = cluster_input & (rng.uniform(size=len(pts)) < 0.02)
+    cfg = LidarClusteringConfig(scope="relevant", spanning_tree="exact")
+    fast = lc.cluster_lidar(pts, np.zeros(len(pts)), cluster_input, seed, cfg)
+    ref = lc.cluster_lidar(pts, np.zeros(len(pts)), cluster_input, seed, replace(cfg, extraction="package"))
+    np.testing.assert_array_equal(fast, ref)
+    assert (fast >= 0).any()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["paper", "released"])
+def test_benchmark_pairs_clustering_input_gives_the_packages_exact_labels(name):
+    """The benchmark's pair (benchmarks/bench_dogflow.py: ~68k clustering-input points, 3-D and 4-D)."""
+    from dogflow_synth import highway, make_pair
+
+    from dogflow.config import preset
+    from dogflow.pipeline import estimate_flow
+
+    pair = make_pair(highway(10, seed=3, doppler_noise_mps=0.05, n_ghosts=15, n_radar_noise=20), seed=1)
+    cfg = preset(name)
+    est = estimate_flow(pair, cfg)
+    idx = np.flatnonzero(est.cluster_input)
+    x = pair.current.lidar.points_m[idx]
+    if cfg.lidar.use_intensity_feature:
+        x = np.column_stack([x, pair.current.lidar.intensity[idx].astype(np.float64)])
+    x = np.ascontiguousarray(x, np.float64)
+    linkage = exact_single_linkage(x, 5)
+    np.testing.assert_array_equal(linkage, _package_linkage(x, 5))
+    eps = cfg.lidar.cluster_selection_epsilon_m
+    np.testing.assert_array_equal(labels_from_linkage(linkage, 5, eps), _package_labels(x, 5, None, eps))
