@@ -169,7 +169,7 @@ def _spanning_trees(pair, cfg: DoGFlowConfig, repeat: int, ground) -> None:
     same = cfg.lidar.scope == "all" and np.array_equal(package, est.cluster_label[idx])
     lidar_clustering._MEMO.clear()
     approx = estimate_flow(pair, approx_cfg, current_ground=ground)
-    apart = int((approx.cluster_label != est.cluster_label).sum())
+    apart = _points_apart(approx.cluster_label[idx], est.cluster_label[idx])
     print(
         f"spanning tree on this input (alternated, best of {repeat}, load {os.getloadavg()[0]:.1f}): "
         + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in best.items())
@@ -178,9 +178,23 @@ def _spanning_trees(pair, cfg: DoGFlowConfig, repeat: int, ground) -> None:
         f"  compiled exact / package exact {best['compiled exact tree'] / best['package exact tree']:.2f}, "
         f"/ package approximate {best['compiled exact tree'] / best['package approximate tree']:.2f}; "
         f"exact-tree labels {'bit-identical to' if same else 'DIFFER from'} the package's exact mode; "
-        f"{apart} of {len(idx)} points labelled differently by the two trees; mean EPE on moving points "
-        f"approximate / exact {_moving_epe(pair, approx):.4f} / {_moving_epe(pair, est):.4f} m"
+        f"{apart} of {len(idx)} points in another cluster with the approximate tree; mean EPE on moving "
+        f"points approximate / exact {_moving_epe(pair, approx):.4f} / {_moving_epe(pair, est):.4f} m"
     )
+
+
+def _points_apart(a: np.ndarray, b: np.ndarray) -> int:
+    """Points whose cluster differs between two labelings up to renaming: each cluster of b matched to the
+    label of a most of its points carry (noise only to noise), the others counted."""
+    apart = 0
+    for label in np.unique(b):
+        inside = b == label
+        if label < 0:
+            apart += int((a[inside] >= 0).sum())
+            continue
+        _, counts = np.unique(a[inside], return_counts=True)
+        apart += int(inside.sum() - counts.max())
+    return apart
 
 
 def _moving_epe(pair, est: FlowEstimate) -> float:
