@@ -10,11 +10,12 @@ weigh core_p) and the labels depend on which of the tied edges the tree holds, o
 on their order. So the tie-break here is the package's own, reproduced step by step, and the labels are
 the package's exact-mode labels bit for bit (tests/dogflow/test_hdbscan_exact.py):
 
-1. core distances: the k = min_samples + 1 nearest neighbours (the point itself included) from scipy's
-   cKDTree, their squared distances recomputed as the package sums them (dimension by dimension), sorted;
-   core = sqrt of the k-th. Where a point's first-round choice (below) could depend on the order of equal
-   distances, or the k-th distance ties with the next, the package's own neighbour query (scikit-learn's
-   dual-tree KD-tree query, breadth first) is used instead for the whole input, as the package does;
+1. core distances: the k + 1 nearest neighbours (k = min_samples, the point itself included) by a compiled
+   search of the same KD-tree as step 3, squared distances summed dimension by dimension as the package
+   sums them, ordered by (distance, index); core = sqrt of the k-th. Where a point's first-round choice
+   (below) could depend on how equal distances are ordered, or the k-th distance ties with the next, the
+   package's own neighbour query (scikit-learn's dual-tree KD-tree query, breadth first, leaf size 40) is
+   used instead for the whole input, as the package does;
 2. first Boruvka round: each point joins the first of its neighbours, in distance order, whose core
    distance is at most its own (weight = its own core distance);
 3. then rounds of the package's dual-tree traversal of a scikit-learn KD-tree (leaf size 40 // 3 = 13):
@@ -28,7 +29,9 @@ the package's exact-mode labels bit for bit (tests/dogflow/test_hdbscan_exact.py
    edge's first point).
 
 Squared distances are compared throughout, as the package does (core distances squared after the square
-root, so the comparisons round as the package's).
+root, box distances with libm's pow, so the comparisons round as the package's). The leaf loops skip a
+point whose distance to the other node's box already rules out a lighter edge (no effect on the result:
+a box distance never rounds above a point distance).
 """
 
 from __future__ import annotations

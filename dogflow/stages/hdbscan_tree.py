@@ -1,7 +1,8 @@
 """HDBSCAN labels from the `hdbscan` package's own single-linkage tree, the rest compiled (numba).
 
 The package's fit is two parts: the approximate Boruvka minimum spanning tree of the mutual-reachability
-graph turned into a single-linkage tree (kept: `single_linkage`, the package's routine), then cluster
+graph turned into a single-linkage tree (kept: `single_linkage`, the package's routine; the exact tree,
+`lidar.spanning_tree = "exact"`, is `hdbscan_exact.exact_single_linkage`), then cluster
 extraction (replaced here: `labels_from_linkage`). The extraction follows the package's definition step by
 step, with its arithmetic and its orders, so the labels are the package's bit for bit (test
 `tests/dogflow/test_hdbscan_tree.py` against `hdbscan.HDBSCAN(...).fit_predict`):
