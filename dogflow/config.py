@@ -183,11 +183,11 @@ class LidarClusteringConfig:
     # labels bit for bit, dogflow/stages/hdbscan_tree.py) or "package" (hdbscan.HDBSCAN.fit_predict, the
     # reference) [ours]
     extraction: Literal["compiled", "package"] = bounded("compiled", choice("compiled", "package"))
-    # HDBSCAN's minimum spanning tree of the mutual-reachability graph: "approximate" (the package's
-    # default, approx_min_span_tree=True, which the released code uses [released]) or "exact" (the tree of
-    # the definition [Campello et al. 2013], compiled, the package's approx_min_span_tree=False labels bit
-    # for bit, dogflow/stages/hdbscan_exact.py) [ours]
-    spanning_tree: Literal["approximate", "exact"] = bounded("approximate", choice("approximate", "exact"))
+    # HDBSCAN's minimum spanning tree of the mutual-reachability graph: "exact" (the tree of the definition
+    # [Campello et al. 2013], compiled, the package's approx_min_span_tree=False labels bit for bit,
+    # dogflow/stages/hdbscan_exact.py) or "approximate" (the package's default approx_min_span_tree=True,
+    # which the released code uses [released])
+    spanning_tree: Literal["approximate", "exact"] = bounded("exact", choice("approximate", "exact"))
     # groups = components of occupied voxels of this size, 26-connected: any two points closer than this
     # share a group; must exceed cluster_selection_epsilon_m [ours]
     group_linkage_m: float = bounded(2.0, real("cluster_selection_epsilon_m", 100, lo_open=True, unit="m"))
@@ -291,7 +291,9 @@ def released() -> DoGFlowConfig:
             range_max_points="non_ground",
             noise_targets="all",
         ),
-        lidar=LidarClusteringConfig(use_intensity_feature=True, reassign_max_m=math.sqrt(0.5)),
+        lidar=LidarClusteringConfig(
+            use_intensity_feature=True, reassign_max_m=math.sqrt(0.5), spanning_tree="approximate"
+        ),
         propagation=PropagationConfig(candidates_include_static=True, flow_compose="additive"),
     )
 

@@ -104,7 +104,7 @@ def test_approximate_and_exact_are_told_apart_by_the_memo(monkeypatch):
     rng = np.random.default_rng(8)
     x = _blobs(rng, 3000, 20)
     every = np.ones(len(x), bool)
-    cfg = LidarClusteringConfig(cluster_selection_epsilon_m=0.0)
+    cfg = LidarClusteringConfig(cluster_selection_epsilon_m=0.0, spanning_tree="approximate")
     approx = lc.cluster_lidar(x, np.zeros(len(x)), every, every, cfg)
     exact = lc.cluster_lidar(x, np.zeros(len(x)), every, every, replace(cfg, spanning_tree="exact"))
     np.testing.assert_array_equal(approx, _package_labels_approx(x))

@@ -113,7 +113,7 @@ def test_without_the_private_routine_the_package_fit_is_used(monkeypatch):
     rng = np.random.default_rng(2)
     pts = _blobs(rng, 400, 4)
     every = np.ones(len(pts), bool)
-    cfg = LidarClusteringConfig()
+    cfg = LidarClusteringConfig(spanning_tree="approximate")
     labels = lc.cluster_lidar(pts, np.zeros(len(pts)), every, every, cfg)
     np.testing.assert_array_equal(labels, _package(pts, 5, None, cfg.cluster_selection_epsilon_m))
     assert not called
