@@ -86,18 +86,21 @@ def remove_ground(points_m: Array, config: GroundConfig) -> tuple[Array, Array]:
     ground; both are excluded from every later lidar stage."""
     ego = ego_box_mask(points_m, config)
     ground = np.zeros(len(points_m), bool)
-    if config.method == "none" or not (~ego).any():
+    if config.method == "none" or ego.all():
         return ground, ego
-    keep = np.flatnonzero(~ego)
-    ground[keep] = _segment(_segmenter(config), points_m[keep])
+    outside = ~ego
+    ground[outside] = _segment(_segmenter(config), points_m[outside])
     return ground, ego
 
 
 def _segment(segmenter: Any, points_m: Array) -> Array:
     """(N,) bool ground labels of points_m (N, 3) from a linefit segmenter: its binding called directly on
-    float32 points, as `ground_seg.run` does, with the list it returns read as bool in one step
-    (`run` converts it twice, about 10 ms per 150k points)."""
+    the points rounded to float32, as `ground_seg.run` rounds them, but handed over as float64 (the
+    binding takes float64 and would convert a float32 array itself: widening is exact, so it sees the same
+    values), with the list it returns read as bool in one step (`run` converts it twice)."""
     binding = getattr(segmenter, "linefit_fn", None)
     if binding is None:  # another linefit wrapper: its public call
         return np.asarray(segmenter.run(points_m), dtype=bool)
-    return np.array(binding.run(np.ascontiguousarray(points_m, np.float32)), dtype=bool)
+    rounded = np.asarray(points_m, np.float32).astype(np.float64)
+    labels = binding.run(rounded)
+    return np.fromiter(labels, dtype=bool, count=len(labels))

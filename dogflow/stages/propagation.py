@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -86,7 +87,8 @@ def object_flow(points_m: Array, velocity_mps: Array, ego_motion: Array, dt_s: f
     return transform_points(ego_motion, points_m) - points_m + velocity_mps * dt_s
 
 
-_CHAMFER_FIRST_M = 1.0  # the KD-tree Chamfer search looks this far first (a bounded search prunes more)
+_CHAMFER_BOUNDS_M = (1.0, 4.0, 16.0)  # the KD-tree Chamfer search's rounds, then one without bound
+_BOX_MARGIN_M = 1e-6  # rounding of a box edge never leaves out a target at a round's bound
 
 
 def nearest_distances(
@@ -94,20 +96,36 @@ def nearest_distances(
 ) -> Array:
     """(Q,) float64 distance of each query (Q, 3) to its nearest target (T, 3), inf when T = 0.
 
-    Only distances are needed (no index, hence no tie rule), so the "kdtree" path builds its tree by
-    sliding midpoint (about twice as fast to build as the balanced default; a distance is the same sum of
-    squares and square root whatever the tree's shape) and searches within 1 m first, then without bound
-    for the queries it left unanswered: the distances of `nearest`, bit for bit."""
+    Only distances are needed (no index, hence no tie rule), so the "kdtree" path searches in rounds: within
+    1, 4, then 16 m, each on a KD-tree of only the targets inside the box of the queries still unanswered
+    widened by that bound (every target within the bound of such a query lies in it; the moved clusters of
+    stage 11 cover a small part of the next scan), then without bound on a tree of every target for any
+    query left. A tree is built by sliding midpoint (about twice as fast to build as the balanced default).
+    A distance is the same sum of squares and square root whatever the tree holds, as long as it holds the
+    nearest target: the distances of `nearest`, bit for bit."""
     if len(targets_m) == 0 or len(queries_m) == 0:
         return np.full(len(queries_m), np.inf)
     if backend != "kdtree":
         return nearest(queries_m, targets_m, np.inf, backend, workers)[0]
+    dist = np.full(len(queries_m), np.inf)
+    todo = np.arange(len(queries_m))
+    for bound in _CHAMFER_BOUNDS_M:
+        q = queries_m[todo]
+        reach = bound + _BOX_MARGIN_M
+        lo, hi = q.min(axis=0) - reach, q.max(axis=0) + reach
+        x, y, z = targets_m[:, 0], targets_m[:, 1], targets_m[:, 2]
+        inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
+        if inside.any():
+            tree = cKDTree(targets_m[inside], balanced_tree=False, compact_nodes=False)
+            d = tree.query(q, k=1, distance_upper_bound=bound, workers=workers)[0]
+            found = np.isfinite(d)
+            dist[todo[found]] = d[found]
+            todo = todo[~found]
+        if len(todo) == 0:
+            return dist
     tree = cKDTree(targets_m, balanced_tree=False, compact_nodes=False)
-    d, _ = tree.query(queries_m, k=1, distance_upper_bound=_CHAMFER_FIRST_M, workers=workers)
-    miss = ~np.isfinite(d)
-    if miss.any():
-        d[miss] = tree.query(queries_m[miss], k=1, workers=workers)[0]
-    return np.asarray(d, np.float64)
+    dist[todo] = tree.query(queries_m[todo], k=1, workers=workers)[0]
+    return dist
 
 
 def disambiguate(
@@ -172,6 +190,38 @@ def assemble_flow(
     points_m: Array, point_velocity_mps: Array, dynamic: Array, ego_motion: Array, dt_s: float, compose: str
 ) -> Array:
     """Stage 12. (N, 3) float64 flow: object flow of dynamic points (their cluster's velocity), ego-motion
-    flow M p - p elsewhere (OpenSceneFlow convention: the flow includes the ego motion)."""
-    v = np.where(dynamic[:, None], point_velocity_mps, 0.0)
-    return object_flow(points_m, v, ego_motion, dt_s, compose)
+    flow M p - p elsewhere (OpenSceneFlow convention: the flow includes the ego motion).
+
+    One compiled pass over the points with `object_flow`'s arithmetic, operation for operation (its
+    numpy form with v = 0 for static points is the reference: `test_compiled_assembly_is_object_flow_...`)."""
+    return _assemble_kernel(
+        np.ascontiguousarray(points_m, np.float64),
+        np.ascontiguousarray(point_velocity_mps, np.float64),
+        np.ascontiguousarray(dynamic, np.bool_),
+        np.ascontiguousarray(ego_motion, np.float64),
+        float(dt_s),
+        compose == "rigid",
+    )
+
+
+@numba.njit(cache=True)
+def _assemble_kernel(
+    points: Array, velocity: Array, dynamic: Array, m: Array, dt: float, rigid: bool
+) -> Array:
+    """`object_flow(points, where(dynamic, velocity, 0), m, dt, compose)` point by point: the same products
+    and sums in the same order as `transform_points` ((r0 x + r1 y) + r2 z) + t, no fused multiply-add."""
+    n = points.shape[0]
+    out = np.empty((n, 3))
+    q = np.empty(3)
+    for k in range(n):
+        for a in range(3):
+            v = velocity[k, a] if dynamic[k] else 0.0
+            q[a] = points[k, a] + v * dt if rigid else points[k, a]
+        for a in range(3):
+            moved = m[a, 0] * q[0] + m[a, 1] * q[1] + m[a, 2] * q[2] + m[a, 3]
+            if rigid:
+                out[k, a] = moved - points[k, a]
+            else:
+                v = velocity[k, a] if dynamic[k] else 0.0
+                out[k, a] = moved - points[k, a] + v * dt
+    return out
