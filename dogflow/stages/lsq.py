@@ -5,10 +5,11 @@ cluster's velocity in ego axes. The reference solver is `scipy.optimize.lsq_line
 returns the minimum-norm unbounded solution `numpy.linalg.lstsq(A, b, rcond=-1)` whenever that lies within
 the bounds, and iterates (trf or bvls) otherwise. The batched solver computes that same solution with the
 same LAPACK routine (gelsd, through numpy's own batched lstsq kernel) for all clusters of one size in one
-call — the same arithmetic on the same matrices, so bit-identical — and calls `lsq_linear` only on the
-clusters whose unbounded solution leaves the bounds. The conditioning figures come from one batched SVD
-(clusters bucketed by size and zero-padded: zero rows change neither the singular values nor the right
-singular vectors), the same on both paths.
+call — the same arithmetic on the same matrices, so bit-identical — and solves only the clusters whose
+unbounded solution leaves the bounds iteratively, with the routine `lsq_linear` itself hands them to (trf
+or bvls, started from that unbounded solution, which the batch already has: `_bounded_from`). The
+conditioning figures come from one batched SVD (clusters bucketed by size and zero-padded: zero rows change
+neither the singular values nor the right singular vectors), the same on both paths.
 """
 
 from __future__ import annotations
@@ -20,6 +21,12 @@ from numpy.linalg import _umath_linalg
 from scipy.optimize import lsq_linear
 
 from dogflow.config import VelocityConfig
+
+try:  # the iterations `lsq_linear` runs once its unbounded solution leaves the bounds (private modules)
+    from scipy.optimize._lsq.bvls import bvls as _bvls
+    from scipy.optimize._lsq.trf_linear import trf_linear as _trf_linear
+except ImportError:  # pragma: no cover - another scipy layout: `lsq_linear` itself
+    _bvls = _trf_linear = None
 
 Array = np.ndarray
 
@@ -97,6 +104,21 @@ def min_norm_solutions(rows: Array, b: Array, labels: Array, k: int) -> Array:
     return x
 
 
+_TOL = 1e-10  # lsq_linear's default tol
+
+
+def _bounded_from(a: Array, b: Array, x_lsq: Array, lb: Array, ub: Array, method: str) -> Array:
+    """(n,) `lsq_linear(a, b, bounds=(lb, ub), method=method).x` of a problem whose unbounded solution
+    x_lsq (`lstsq(a, b, rcond=-1)[0]` bit for bit) lies outside the bounds: the solver `lsq_linear` calls
+    then, with the arguments it passes (tol 1e-10, exact dense solver, no iteration limit, silent), without
+    its input checks and its own lstsq. a (m, n) float64 C-contiguous, b (m,), lb, ub (n,) float64."""
+    if method == "trf" and _trf_linear is not None:
+        return np.asarray(_trf_linear(a, b, x_lsq, lb, ub, _TOL, "exact", None, None, 0).x)
+    if method == "bvls" and _bvls is not None:
+        return np.asarray(_bvls(a, b, x_lsq, lb, ub, _TOL, None, 0).x)
+    return np.asarray(lsq_linear(a, b, bounds=(lb, ub), method=method).x)
+
+
 def median_ratio_rhs(vector_mps: Array, los_radar: Array) -> Array:
     """(M,) float64 right-hand side of the released code: per detection, the median over x, y, z of the
     compensated vrel vector (M, 3) divided by its line of sight u (M, 3) + 1e-7 (radar frame), in float32.
@@ -160,7 +182,8 @@ def estimate_velocities(
         # lsq_linear's own test of its unbounded solution (bounds inclusive)
         bound_active = ~np.all((velocity >= lb) & (velocity <= ub), axis=1)
         for ci in np.flatnonzero(bound_active):  # the only per-cluster loop: bound-active clusters
-            velocity[ci] = bounded_solve(int(ci))[0]
+            sel = order[starts[ci] : starts[ci] + sizes[ci]]
+            velocity[ci] = _bounded_from(rows[sel], rhs[sel], velocity[ci].copy(), lb, ub, config.method)
     if config.frame_s is not None:  # the released code keeps the displacement per frame in float32
         velocity = velocity.astype(np.float32).astype(np.float64)
     rejected = np.zeros(k, bool)
