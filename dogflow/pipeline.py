@@ -164,24 +164,28 @@ def estimate_flow(
         next_ground, next_ego = remove_ground(nxt.lidar.points_m, config.ground)
     with t("6 association"):
         candidate = ~ground & ~ego_box
-        rng = np.linalg.norm(pts, axis=1)
-        r_max = ac.range_max_m if ac.range_max_m is not None else _frame_range_max(rng, candidate, ac)
+        cand = np.flatnonzero(candidate)  # every query of this stage is a candidate: gathered once
+        cand_pts = pts[cand]
+        rng = np.linalg.norm(cand_pts, axis=1)
+        r_max = ac.range_max_m if ac.range_max_m is not None else _frame_range_max(pts, rng, ac)
         dyn_idx = np.flatnonzero(radar_dynamic)
         targets = np.arange(len(radar)) if ac.vote_targets == "all" else dyn_idx
         vote_radar = _associate_subset(
-            pts,
-            candidate,
+            len(pts),
+            cand,
+            cand_pts,
             adaptive_radius(rng, ac.min_m, ac.max_m, r_max, ac.squared),
             radar.points_m,
             targets,
             nb,
             ac.workers,
         )
-        low_candidate = candidate & ~is_high_intensity(lidar.intensity, config.lidar.intensity_threshold)
+        low = ~is_high_intensity(lidar.intensity[cand], config.lidar.intensity_threshold)
         noise_radar = _associate_subset(
-            pts,
-            low_candidate,
-            adaptive_radius(rng, ac.min_m, ac.noise_max_m, r_max, ac.squared),
+            len(pts),
+            cand[low],
+            cand_pts[low],
+            adaptive_radius(rng[low], ac.min_m, ac.noise_max_m, r_max, ac.squared),
             radar.points_m,
             dyn_idx if ac.noise_targets == "dynamic" else np.arange(len(radar)),
             nb,
@@ -261,11 +265,13 @@ def estimate_flow(
     )
 
 
-def _frame_range_max(range_m: Array, non_ground: Array, config: AssociationConfig) -> float:
-    """r_max of the association law from the frame: the farthest lidar point, or the farthest non-ground
-    point outside the ego box (`range_max_points = "non_ground"`); 1.0 when there is none."""
-    rng = range_m if config.range_max_points == "scan" else range_m[non_ground]
-    return float(rng.max()) if len(rng) else 1.0
+def _frame_range_max(points_m: Array, candidate_range_m: Array, config: AssociationConfig) -> float:
+    """r_max of the association law from the frame: the farthest lidar point of points_m (N, 3), or the
+    farthest non-ground point outside the ego box (`range_max_points = "non_ground"`, their ranges
+    candidate_range_m); 1.0 when there is none."""
+    if config.range_max_points == "scan":
+        return float(np.linalg.norm(points_m, axis=1).max()) if len(points_m) else 1.0
+    return float(candidate_range_m.max()) if len(candidate_range_m) else 1.0
 
 
 def _radar_point_velocity(radar_cluster: Array, vel: ClusterVelocities, drop_first: bool) -> Array:
@@ -279,21 +285,23 @@ def _radar_point_velocity(radar_cluster: Array, vel: ClusterVelocities, drop_fir
 
 
 def _associate_subset(
-    points_m: Array,
-    query: Array,
+    n_points: int,
+    query_idx: Array,
+    query_m: Array,
     radius_m: Array,
     radar_points_m: Array,
     targets: Array,
     backend: Backend,
     workers: int,
 ) -> Array:
-    """(N,) int64 index into the radar scan of each query point's nearest target radar point (-1 none)."""
-    out = np.full(len(points_m), -1, np.int64)
-    q = np.flatnonzero(query)
-    if len(q) == 0 or len(targets) == 0:
+    """(n_points,) int64 index into the radar scan of each query point's nearest target radar point (-1 for
+    the others and where none is within its radius). query_idx (Q,) the queries' point indices, query_m
+    (Q, 3) their positions, radius_m (Q,)."""
+    out = np.full(n_points, -1, np.int64)
+    if len(query_idx) == 0 or len(targets) == 0:
         return out
-    j, _ = associate(points_m[q], radius_m[q], radar_points_m[targets], backend, workers)
-    out[q] = np.where(j >= 0, targets[np.maximum(j, 0)], -1)
+    j, _ = associate(query_m, radius_m, radar_points_m[targets], backend, workers)
+    out[query_idx] = np.where(j >= 0, targets[np.maximum(j, 0)], -1)
     return out
 
 
