@@ -229,11 +229,13 @@ def estimate_flow(
             ac.workers,
         )
     with t("12 flow assembly"):
-        in_cluster = labels >= 0
-        lidar_dynamic = np.zeros(len(pts), bool)
-        lidar_dynamic[in_cluster] = cluster_dynamic[labels[in_cluster]]
-        point_velocity = np.zeros((len(pts), 3))
-        point_velocity[lidar_dynamic] = cands.cluster_velocity_mps[labels[lidar_dynamic]]
+        # one gather per point from per-cluster tables with a last row for "no cluster" (static, zero)
+        row = np.where(labels >= 0, labels, len(cluster_dynamic))
+        dynamic_of = np.append(cluster_dynamic, False)
+        velocity_of = np.zeros((len(cluster_dynamic) + 1, 3))
+        velocity_of[:-1][cluster_dynamic] = cands.cluster_velocity_mps[cluster_dynamic]
+        lidar_dynamic = dynamic_of[row]
+        point_velocity = velocity_of[row]
         flow = assemble_flow(
             pts, point_velocity, lidar_dynamic, ego_motion, dt, config.propagation.flow_compose
         )
