@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from functools import lru_cache
 
+import numba
 import numpy as np
 
 from sim.motion import BodyMotion, PosesAt
@@ -30,6 +31,10 @@ from sim.rig import LidarSpec, MountedLidar
 Array = np.ndarray
 
 REFERENCE_REFLECTIVITY = 0.1  # datasheet max range is quoted for a 10 % Lambertian target
+
+USE_COMPILED = True
+"""The per-ray passes (sweep expansion, clear-weather returns, point placement) through numba kernels doing
+the numpy reference's float64 operations in its order (the same bits); False: the numpy reference."""
 
 
 class Timing(StrEnum):
@@ -48,16 +53,29 @@ class Timing(StrEnum):
 
 
 @dataclass(frozen=True, eq=False)
+class SweepColumns:
+    """The firing columns of one sweep: times_s (A,), the ego's poses at those times and the lidar's origin
+    origins_m (A, 3) in the world; ray i of the whole sweep fires in column i // channels."""
+
+    times_s: Array
+    poses: PosesAt
+    origins_m: Array
+    channels: int
+
+
+@dataclass(frozen=True, eq=False)
 class LidarRays:
     """Emitted rays of one sweep, ordered by firing time (column-major: column, then channel).
 
     origins_m, directions: (N, 3) float64 world frame. times_s: (N,) float64. channel: (N,) int16.
+    columns: the sweep's firing columns when these are all its rays in firing order (else None).
     """
 
     origins_m: Array
     directions: Array
     times_s: Array
     channel: Array
+    columns: SweepColumns | None = None
 
     def __len__(self) -> int:
         return len(self.times_s)
@@ -97,41 +115,118 @@ def _directions_in_ego(spec: LidarSpec, ego_R_sensor: bytes) -> Array:
     return d_ego
 
 
-def sweep_rays(
-    lidar: MountedLidar, ego: BodyMotion, frame_time_s: float, timing: Timing, rows: Array | None = None
-) -> LidarRays:
-    """All rays of one sweep of `lidar` in the world frame, each with its firing time; or only the rays
-    `rows` (M,) int, indices into the full sweep's firing order (the same values as the full sweep's)."""
+def _d_ego(lidar: MountedLidar) -> Array:
+    return _directions_in_ego(
+        lidar.spec, np.ascontiguousarray(lidar.ego_T_sensor[:3, :3], np.float64).tobytes()
+    )
+
+
+@lru_cache(maxsize=64)
+def _channels(n_columns: int, n_channels: int) -> Array:
+    """(A C,) int16 channel of every ray of a whole sweep (cached, read-only)."""
+    channel = np.tile(np.arange(n_channels, dtype=np.int16), n_columns)
+    channel.setflags(write=False)
+    return channel
+
+
+def sweep_columns(lidar: MountedLidar, ego: BodyMotion, frame_time_s: float, timing: Timing) -> SweepColumns:
+    """The firing columns of one sweep of `lidar`: their times, the ego's poses and the lidar's origin."""
     spec = lidar.spec
     columns, _ = sensor_pattern(spec)
     if timing == Timing.INSTANT:
         column_time = np.full(len(columns), frame_time_s)
     else:
         column_time = frame_time_s + spec.sweep_offset_s + columns * (spec.sweep_s / spec.azimuth_columns)
-    d_ego = _directions_in_ego(spec, np.ascontiguousarray(lidar.ego_T_sensor[:3, :3], np.float64).tobytes())
     t_es = lidar.ego_T_sensor[:3, 3]
     pose = PosesAt.of(ego, column_time)  # the full 3D ego pose (a road profile tilts it)
     origin = ego.to_world(np.broadcast_to(t_es, (len(column_time), 3)), column_time)  # (A, 3)
-    n_ch = d_ego.shape[1]
+    return SweepColumns(column_time, pose, origin, len(spec.elevations_deg))
+
+
+def sweep_rays(
+    lidar: MountedLidar, ego: BodyMotion, frame_time_s: float, timing: Timing, rows: Array | None = None
+) -> LidarRays:
+    """All rays of one sweep of `lidar` in the world frame, each with its firing time; or only the rays
+    `rows` (M,) int, indices into the full sweep's firing order (the same values as the full sweep's)."""
+    cols = sweep_columns(lidar, ego, frame_time_s, timing)
+    d_ego = _d_ego(lidar)
+    pose, n_ch, n_col = cols.poses, cols.channels, len(cols.times_s)
     if rows is not None:
         column, channel = np.divmod(np.asarray(rows, dtype=np.int64), n_ch)
         directions = pose.rotate_to_world(d_ego[column, channel], column)
-        return LidarRays(origin[column], directions, column_time[column], channel.astype(np.int16))
-    d_world = pose.rotate_to_world(d_ego.reshape(-1, 3), np.repeat(np.arange(len(column_time)), n_ch))
-    return LidarRays(
-        np.repeat(origin, n_ch, axis=0),
-        d_world.reshape(-1, 3),
-        np.repeat(column_time, n_ch),
-        np.tile(np.arange(n_ch, dtype=np.int16), len(column_time)),
-    )
+        return LidarRays(cols.origins_m[column], directions, cols.times_s[column], channel.astype(np.int16))
+    n = n_col * n_ch
+    out = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+    expand_sweep(cols, d_ego.reshape(-1, 3), *out)
+    return LidarRays(*out, _channels(n_col, n_ch), cols)
+
+
+def expand_sweep(
+    cols: SweepColumns, d_ego: Array, origins_m: Array, directions: Array, times_s: Array
+) -> None:
+    """Write every ray of a whole sweep into origins_m, directions (N, 3) and times_s (N,): the columns'
+    origins and times repeated per channel, the ego-frame directions d_ego (N, 3) rotated by each column's
+    pose; compiled for a planar ego (USE_COMPILED), else (and as the reference) in numpy."""
+    pose, n_ch = cols.poses, cols.channels
+    if USE_COMPILED and pose.rotation is None:
+        _expand_sweep(
+            pose.cos, pose.sin, cols.origins_m, cols.times_s, d_ego, n_ch, origins_m, directions, times_s
+        )
+        return
+    column = np.repeat(np.arange(len(cols.times_s)), n_ch)
+    directions[:] = pose.rotate_to_world(d_ego, column)
+    origins_m[:] = np.repeat(cols.origins_m, n_ch, axis=0)
+    times_s[:] = np.repeat(cols.times_s, n_ch)
+
+
+@numba.njit(cache=True, nogil=True)
+def _expand_sweep(
+    cos: Array,
+    sin: Array,
+    column_origins: Array,
+    column_times: Array,
+    d_ego: Array,
+    n_ch: int,
+    origins_m: Array,
+    directions: Array,
+    times_s: Array,
+) -> None:  # pragma: no cover - compiled; checked against the numpy path in the tests
+    """`expand_sweep`'s planar case ray by ray: PosesAt.rotate_to_world's operations, in its order."""
+    for col in range(len(column_times)):
+        c, s = cos[col], sin[col]
+        for i in range(col * n_ch, (col + 1) * n_ch):
+            v0, v1 = d_ego[i, 0], d_ego[i, 1]
+            directions[i, 0] = c * v0 - s * v1
+            directions[i, 1] = s * v0 + c * v1
+            directions[i, 2] = d_ego[i, 2]
+            origins_m[i, 0] = column_origins[col, 0]
+            origins_m[i, 1] = column_origins[col, 1]
+            origins_m[i, 2] = column_origins[col, 2]
+            times_s[i] = column_times[col]
+
+
+def rig_sweeps(
+    lidars: tuple[MountedLidar, ...], ego: BodyMotion, frame_time_s: float, timing: Timing
+) -> tuple[list[LidarRays], Array, Array, Array]:
+    """Every lidar's whole sweep (`sweep_rays`), written once into the arrays of all of them concatenated:
+    the sweeps (views into those) and the concatenated origins_m, directions (N, 3) and times_s (N,)."""
+    cols = [sweep_columns(m, ego, frame_time_s, timing) for m in lidars]
+    sizes = [len(c.times_s) * c.channels for c in cols]
+    n = sum(sizes)
+    origins, directions, times = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+    sweeps, start = [], 0
+    for mounted, c, size in zip(lidars, cols, sizes, strict=True):
+        part = origins[start : start + size], directions[start : start + size], times[start : start + size]
+        expand_sweep(c, _d_ego(mounted).reshape(-1, 3), *part)
+        sweeps.append(LidarRays(*part, _channels(len(c.times_s), c.channels), c))
+        start += size
+    return sweeps, origins, directions, times
 
 
 def sweep_rays_in_ego(lidar: MountedLidar) -> tuple[Array, Array]:
     """The rays of `sweep_rays` in the ego frame, in its order: origins (N, 3) and unit directions (N, 3),
     fixed per mounted lidar (the world rays are these moved by the ego's pose at each ray's time)."""
-    d_ego = _directions_in_ego(
-        lidar.spec, np.ascontiguousarray(lidar.ego_T_sensor[:3, :3], np.float64).tobytes()
-    ).reshape(-1, 3)
+    d_ego = _d_ego(lidar).reshape(-1, 3)
     return np.broadcast_to(lidar.ego_T_sensor[:3, 3], d_ego.shape), d_ego
 
 
@@ -171,6 +266,115 @@ def hard_target_returns(
     )
 
 
+def clear_returns(
+    spec: LidarSpec, hits: RayHits, reflectivity_by_triangle: Array, first_triangle: Array
+) -> Returns:
+    """`hard_target_returns(spec, hits, reflectivity)` in clear air (T = 1), compiled, each ray's reflectivity
+    looked up from its hit triangle: reflectivity_by_triangle (F,) float64 of every triangle of the scene,
+    object after object, first_triangle (K,) int64 each object's first row there. The same bits."""
+    n = len(hits.distance_m)
+    out = Returns(np.empty(n), np.empty(n), np.empty(n), np.empty(n, np.int32), np.zeros(n, np.uint8))
+    _clear_returns(
+        hits.distance_m,
+        hits.object_index,
+        hits.triangle_index,
+        hits.cos_incidence,
+        reflectivity_by_triangle,
+        first_triangle,
+        spec.min_range_m,
+        REFERENCE_REFLECTIVITY / spec.range_at_10pct_m**2,
+        out.range_m,
+        out.power_ratio,
+        out.intensity,
+        out.object_index,
+    )
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _clear_returns(
+    distance_m: Array,
+    object_index: Array,
+    triangle_index: Array,
+    cos_incidence: Array,
+    reflectivity_by_triangle: Array,
+    first_triangle: Array,
+    min_range_m: float,
+    reference_power: float,
+    range_m: Array,
+    power_ratio: Array,
+    intensity: Array,
+    returned_object: Array,
+) -> None:  # pragma: no cover - compiled; checked against hard_target_returns in the tests
+    """`hard_target_returns`' operations ray by ray, in its order."""
+    for i in range(len(distance_m)):
+        r, k = distance_m[i], object_index[i]
+        if k >= 0 and r >= min_range_m:
+            value = reflectivity_by_triangle[first_triangle[k] + triangle_index[i]] * cos_incidence[i]
+            range_m[i], intensity[i], returned_object[i] = r, value, k
+            power_ratio[i] = value / (r * r) / reference_power
+        else:
+            range_m[i], power_ratio[i], intensity[i], returned_object[i] = np.inf, 0.0, 0.0, -1
+
+
+def place_points(
+    rays: LidarRays, rows: Array, range_m: Array, frame_pose: PosesAt | None
+) -> tuple[Array, Array] | None:
+    """World positions (D, 3) of the points measured at range_m (D,) along the rays `rows` (D,) of a whole
+    sweep, and their coordinates in the ego frame at the ego's pose at each ray's firing column
+    (frame_pose None) or at frame_pose (one pose); compiled, `o + r u` and PosesAt.to_body's operations in
+    their order. None where this does not apply (not a whole sweep, a tilted ego, USE_COMPILED off)."""
+    cols = rays.columns
+    if not USE_COMPILED or cols is None:
+        return None
+    pose = cols.poses if frame_pose is None else frame_pose
+    if pose.rotation is not None:
+        return None
+    world, stored = np.empty((len(rows), 3)), np.empty((len(rows), 3))
+    per_column = cols.channels if frame_pose is None else 0
+    _place_points(
+        rays.origins_m,
+        rays.directions,
+        rows,
+        range_m,
+        per_column,
+        pose.cos,
+        pose.sin,
+        pose.centre,
+        world,
+        stored,
+    )
+    return world, stored
+
+
+@numba.njit(cache=True, nogil=True)
+def _place_points(
+    origins_m: Array,
+    directions: Array,
+    rows: Array,
+    range_m: Array,
+    per_column: int,
+    cos: Array,
+    sin: Array,
+    centre: Array,
+    world: Array,
+    stored: Array,
+) -> None:  # pragma: no cover - compiled; checked against the numpy path in the tests
+    """`place_points` point by point: pose of point j is rows[j] // per_column (0 when per_column is 0)."""
+    for j in range(len(rows)):
+        i, r = rows[j], range_m[j]
+        w0 = origins_m[i, 0] + r * directions[i, 0]
+        w1 = origins_m[i, 1] + r * directions[i, 1]
+        w2 = origins_m[i, 2] + r * directions[i, 2]
+        world[j, 0], world[j, 1], world[j, 2] = w0, w1, w2
+        k = i // per_column if per_column > 0 else 0
+        q0, q1, q2 = w0 - centre[k, 0], w1 - centre[k, 1], w2 - centre[k, 2]
+        c, s = cos[k], sin[k]
+        stored[j, 0] = c * q0 + s * q1
+        stored[j, 1] = c * q1 - s * q0
+        stored[j, 2] = q2
+
+
 @dataclass(frozen=True, eq=False)
 class Detections:
     """Detected returns: mask over rays plus measured range and reported intensity of the detected ones."""
@@ -178,6 +382,7 @@ class Detections:
     detected: Array  # (N,) bool over rays
     range_m: Array  # (D,) float64 measured range
     intensity: Array  # (D,) float32 reported intensity
+    rows: Array  # (D,) int64 the detected rays, ascending (np.flatnonzero(detected))
 
 
 def detect(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detections:
@@ -201,4 +406,4 @@ def detect(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detec
     reported = np.round(np.clip(raw, 0.0, 1.0) * levels) / levels
     detected = np.zeros(n, bool)
     detected[rows] = True
-    return Detections(detected, np.maximum(measured, spec.min_range_m), reported.astype(np.float32))
+    return Detections(detected, np.maximum(measured, spec.min_range_m), reported.astype(np.float32), rows)

@@ -8,14 +8,26 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
+import sim.lidar as lidar
 from dogflow.frame import ClutterKind, Frame, LidarScan, LidarTruth, RadarScan, RadarTruth
 from sim.beam_footprint import beam_returns, require_clear_weather, spans_motions, subrays_of
 from sim.ego_body import with_ego_body
 from sim.groundtruth import lidar_truth
-from sim.lidar import LidarRays, Timing, detect, hard_target_returns, sweep_rays, sweep_rays_in_ego
+from sim.lidar import (
+    LidarRays,
+    Timing,
+    clear_returns,
+    detect,
+    hard_target_returns,
+    place_points,
+    rig_sweeps,
+    sweep_rays,
+    sweep_rays_in_ego,
+)
 from sim.materials import reflectivity_of
 from sim.motion import PosesAt, time_groups
 from sim.radar import RadarConfig, simulate_radars
@@ -89,6 +101,22 @@ class Simulator:
             ego_origins.setflags(write=False)  # the caster keys its own-body rows on these rays
             ego_directions.setflags(write=False)
             self._rays_in_ego = EgoFrameRays(ego_origins, ego_directions)
+            far_m = np.concatenate(
+                [np.full(len(d), m.spec.max_range_m) for m, d in zip(rig.lidars, directions, strict=True)]
+            )
+            far_m.setflags(write=False)
+            self._far_m = far_m  # every ray's far limit: the sweeps' sizes are fixed per lidar
+
+    @cached_property
+    def _reflectivity_by_triangle(self) -> tuple[Array, Array]:
+        """Lidar reflectivity (F,) of every triangle of the scene, object after object, and each object's
+        first row (K,) there (sim.lidar.clear_returns)."""
+        objects = self.scene.objects
+        sizes = [len(o.asset.faces) for o in objects]
+        first = np.cumsum([0, *sizes[:-1]]).astype(np.int64)
+        owner = np.repeat(np.arange(len(objects), dtype=np.int32), sizes)
+        triangle = (np.arange(sum(sizes)) - np.repeat(first, sizes)).astype(np.int32)
+        return reflectivity_of(self.scene.hit_material(owner, triangle)), first
 
     @property
     def dt_s(self) -> float:
@@ -146,15 +174,22 @@ class Simulator:
         moving mesh is paid once per frame, not once per lidar; each ray's hit does not depend on the
         others)."""
         t = self.frame_time_s(k)
-        beams, rays = zip(*(self._beams_and_rays(m, t) for m in self.rig.lidars), strict=True)
-        ranges = [np.full(len(r), m.spec.max_range_m) for r, m in zip(rays, self.rig.lidars, strict=True)]
-        hits = self.caster.cast(
-            np.concatenate([r.origins_m for r in rays]),
-            np.concatenate([r.directions for r in rays]),
-            np.concatenate([r.times_s for r in rays]),
-            np.concatenate(ranges),
-            self._rays_in_ego,  # fixed in the ego frame: the own body's candidates are culled there
-        )
+        if self.footprint:
+            beams, rays = zip(*(self._beams_and_rays(m, t) for m in self.rig.lidars), strict=True)
+            ranges = [np.full(len(r), m.spec.max_range_m) for r, m in zip(rays, self.rig.lidars, strict=True)]
+            hits = self.caster.cast(
+                np.concatenate([r.origins_m for r in rays]),
+                np.concatenate([r.directions for r in rays]),
+                np.concatenate([r.times_s for r in rays]),
+                np.concatenate(ranges),
+            )
+        else:  # every sweep written once into the cast's arrays
+            sweeps, origins, directions, times = rig_sweeps(
+                self.rig.lidars, self.scene.ego, t, self.config.timing
+            )
+            beams = rays = tuple(sweeps)
+            # fixed in the ego frame: the own body's candidates are culled there
+            hits = self.caster.cast(origins, directions, times, self._far_m, self._rays_in_ego)
         cuts = np.cumsum([len(r) for r in rays])[:-1]
         parts = zip(*(np.split(getattr(hits, f.name), cuts) for f in dataclasses.fields(hits)), strict=True)
         return list(zip(beams, rays, (RayHits(*part) for part in parts), strict=True))
@@ -174,11 +209,14 @@ class Simulator:
             hits = self.caster.cast(rays.origins_m, rays.directions, rays.times_s, spec.max_range_m)
         else:
             beams, rays, hits = cast
-        reflectivity = reflectivity_of(self.scene.hit_material(hits.object_index, hits.triangle_index))
         weather = self.config.weather
-        if weather.is_clear:  # the clear path draws no weather numbers
+        if weather.is_clear and lidar.USE_COMPILED:  # the clear path draws no weather numbers
+            returns = clear_returns(spec, hits, *self._reflectivity_by_triangle)
+        elif weather.is_clear:
+            reflectivity = reflectivity_of(self.scene.hit_material(hits.object_index, hits.triangle_index))
             returns = hard_target_returns(spec, hits, reflectivity)
         else:
+            reflectivity = reflectivity_of(self.scene.hit_material(hits.object_index, hits.triangle_index))
             reflectivity, extra = self._surface_clutter(index, k, rays, hits, reflectivity)
             returns = apply_lidar_weather(
                 spec, weather, rays, hits, reflectivity, self.rng(k, index, stream=1), extra
@@ -190,30 +228,19 @@ class Simulator:
             rays, beam, returns = fp.rays, fp.beam, fp.returns
             mixed, other = fp.mixed_fraction, fp.other_object
         det = detect(spec, returns, self.rng(k, index))
-        d = np.flatnonzero(det.detected)  # the detected rays, in firing order
-        o, u, t = np.take(rays.origins_m, d, axis=0), np.take(rays.directions, d, axis=0), rays.times_s[d]
-        # the measured point on the physical ray: the material point whose motion is its truth
-        world_meas = o + det.range_m[:, None] * u
-        world_stored = world_meas
-        if mounted.ego_T_calibrated is not None:
-            # a wrong calibration: the ranges measured along the physical rays are placed along the rays
-            # the calibration believes in (same firing order and times), truth stays on the physical rays
-            believed = sweep_rays(
-                MountedLidar(spec, mounted.ego_T_calibrated),
-                self.scene.ego,
-                frame_time_s,
-                self.config.timing,
-                rows=beam[d],
-            )
-            world_stored = believed.origins_m + det.range_m[:, None] * believed.directions
+        d = det.rows  # the detected rays, in firing order
+        t = rays.times_s[d]
         ego = self.scene.ego
-        if self.config.timing == Timing.RAW:
-            times, group = time_groups(t)  # firing times repeat per column: evaluate the ego once per column
-            stored = PosesAt.of(ego, times).to_body(world_stored, group)
-        else:
-            stored = PosesAt.of(ego, np.array([frame_time_s])).to_body(
-                world_stored, np.zeros(len(t), np.int64)
+        placed = None
+        if mounted.ego_T_calibrated is None:  # compiled: world and stored points in one pass
+            frame_pose = (
+                None if self.config.timing == Timing.RAW else PosesAt.of(ego, np.array([frame_time_s]))
             )
+            placed = place_points(rays, d, det.range_m, frame_pose)
+        if placed is not None:
+            world_meas, stored = placed
+        else:
+            world_meas, stored = self._place_numpy(mounted, rays, beam, det.range_m, d, frame_time_s)
         source = returns.clutter_source
         source = np.full(len(d), -1, np.int32) if source is None else source[d]
         return LidarSweep(
@@ -227,6 +254,43 @@ class Simulator:
             mixed[d],
             other[d],
         )
+
+    def _place_numpy(
+        self,
+        mounted: MountedLidar,
+        rays: LidarRays,
+        beam: Array,
+        range_m: Array,
+        d: Array,
+        frame_time_s: float,
+    ) -> tuple[Array, Array]:
+        """The numpy reference of sim.lidar.place_points, with a wrong calibration too: world positions
+        (D, 3) of the points measured at range_m (D,) along the detected rays d (D,) of `rays` (beam: each
+        ray's beam in the sweep), and their stored ego-frame coordinates (D, 3) (per timing)."""
+        o, u, t = np.take(rays.origins_m, d, axis=0), np.take(rays.directions, d, axis=0), rays.times_s[d]
+        # the measured point on the physical ray: the material point whose motion is its truth
+        world_meas = o + range_m[:, None] * u
+        world_stored = world_meas
+        if mounted.ego_T_calibrated is not None:
+            # a wrong calibration: the ranges measured along the physical rays are placed along the rays
+            # the calibration believes in (same firing order and times), truth stays on the physical rays
+            believed = sweep_rays(
+                MountedLidar(mounted.spec, mounted.ego_T_calibrated),
+                self.scene.ego,
+                frame_time_s,
+                self.config.timing,
+                rows=beam[d],
+            )
+            world_stored = believed.origins_m + range_m[:, None] * believed.directions
+        ego = self.scene.ego
+        if self.config.timing == Timing.RAW:
+            times, group = time_groups(t)  # firing times repeat per column: evaluate the ego once per column
+            stored = PosesAt.of(ego, times).to_body(world_stored, group)
+        else:
+            stored = PosesAt.of(ego, np.array([frame_time_s])).to_body(
+                world_stored, np.zeros(len(t), np.int64)
+            )
+        return world_meas, stored
 
     def lidar_frame(self, k: int) -> tuple[LidarScan, LidarTruth]:
         """All lidars of frame k fused in the ego frame, with exact ground truth."""
