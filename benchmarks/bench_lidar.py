@@ -9,8 +9,9 @@ repetition times the raw cast and then `Simulator.lidar_frame` back to back (pai
 medians over repetitions and ratios against the raw cast of the same repetition.
 
 The frame is split into its parts by timing the functions that do them (wrapped for the run):
-sweep generation (`sweep_rays`), Embree (every intersector call), float64 refinement (`_refine`),
-culling and transforms (the rest of `caster.cast`), detection (reflectivity, returns, `detect`),
+sweep generation (`sweep_rays`, `rig_sweeps`), Embree (every intersector call), float64 refinement
+(`_refine`), culling and transforms (the rest of `caster.cast`), detection (reflectivity, returns or
+`clear_returns`, `detect`),
 truth (`lidar_truth`) and storage (the rest: stored coordinates, fusing the sweeps); then "truth numpy":
 the same truth inputs through the numpy reference path (`sim.groundtruth.USE_COMPILED` off), timed
 after the frame.
@@ -75,8 +76,10 @@ def instrumented(sim: simulate.Simulator) -> Iterator[PartTimer]:
     timer = PartTimer()
     patches: list[tuple[Any, str, Any]] = [
         (simulate, "sweep_rays", "sweep"),
+        (simulate, "rig_sweeps", "sweep"),
         (simulate, "reflectivity_of", "detection"),
         (simulate, "hard_target_returns", "detection"),
+        (simulate, "clear_returns", "detection"),
         (simulate, "detect", "detection"),
         (simulate, "lidar_truth", "truth"),
         (EmbreeIntersector, "first_hit", "embree"),
