@@ -283,8 +283,22 @@ def lidar_truth(
     """Ground truth for D stored points (see `flow_and_velocity` for the arrays).
 
     clutter_kind (D,) uint8 (clutter has object_index -1). clutter_flow_valid: whether clutter points are
-    valid for evaluation (as static background, the TruckScenes view) or excluded.
+    valid for evaluation (as static background, the TruckScenes view) or excluded. USE_COMPILED: the flow,
+    velocity and labels of every point in one compiled pass (`_truth_pass`, the same bits), else numpy.
     """
+    if USE_COMPILED:
+        return _lidar_truth_compiled(
+            scene,
+            object_index,
+            world_m,
+            times_s,
+            stored_m,
+            pose,
+            next_pose,
+            dt_s,
+            clutter_kind,
+            clutter_flow_valid,
+        )
     flow, velocity = flow_and_velocity(scene, object_index, world_m, times_s, stored_m, pose, next_pose, dt_s)
     hit = object_index >= 0
     safe = np.where(hit, object_index, 0)
@@ -300,3 +314,115 @@ def lidar_truth(
         clutter_kind=clutter_kind.astype(np.uint8),
         ego_body=ego_body,
     )
+
+
+def _lidar_truth_compiled(
+    scene: Scene,
+    object_index: Array,
+    world_m: Array,
+    times_s: Array,
+    stored_m: Array,
+    pose: Array,
+    next_pose: Array,
+    dt_s: float,
+    clutter_kind: Array,
+    clutter_flow_valid: bool,
+) -> LidarTruth:
+    """`lidar_truth` through `object_motion` and one compiled pass over the points (`_truth_pass`)."""
+    velocity, displacement = object_motion(scene, object_index, world_m, times_s, dt_s)
+    n = len(object_index)
+    flow32, velocity32 = np.empty((n, 3), np.float32), np.empty((n, 3), np.float32)
+    valid, ground, ego_body = np.empty(n, bool), np.empty(n, bool), np.empty(n, bool)
+    category, instance = np.empty(n, np.uint8), np.empty(n, np.int32)
+    _truth_pass(
+        np.ascontiguousarray(stored_m, np.float64),
+        object_index,
+        clutter_kind,
+        velocity,
+        displacement,
+        np.linalg.inv(next_pose) @ pose,
+        _inverse_rotation(next_pose),
+        _inverse_rotation(pose),
+        ~scene.is_static,
+        scene.is_ego_body,
+        scene.categories,
+        scene.instance_ids,
+        scene.is_ground,
+        clutter_flow_valid,
+        flow32,
+        velocity32,
+        valid,
+        category,
+        instance,
+        ground,
+        ego_body,
+    )
+    return LidarTruth(
+        flow_m=flow32,
+        flow_is_valid=valid,
+        category=category,
+        instance_id=instance,
+        is_ground=ground,
+        velocity_mps=velocity32,
+        clutter_kind=clutter_kind.astype(np.uint8),
+        ego_body=ego_body,
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _truth_pass(
+    stored: Array,
+    object_index: Array,
+    clutter_kind: Array,
+    velocity: Array,
+    displacement: Array,
+    ego_motion: Array,
+    next_inverse: Array,
+    now_inverse: Array,
+    is_moving: Array,
+    is_ego_body: Array,
+    categories: Array,
+    instance_ids: Array,
+    is_ground: Array,
+    clutter_flow_valid: bool,
+    flow32: Array,
+    velocity32: Array,
+    valid: Array,
+    category: Array,
+    instance: Array,
+    ground: Array,
+    ego_body: Array,
+) -> None:  # pragma: no cover - compiled; checked against the numpy path in the tests
+    """`flow_and_velocity` after object_motion, and `lidar_truth`'s labels, point by point, in their order
+    (transform_points' sums left to right, the inverse rotations' zero translation added): stored (D, 3)
+    points, velocity / displacement (D, 3) world motion from object_motion, the (4, 4) ego motion and
+    inverse rotations at t + dt and t; per-object tables (K,); writes the (D,) / (D, 3) outputs."""
+    m = ego_motion
+    for i in range(len(object_index)):
+        x, y, z = stored[i, 0], stored[i, 1], stored[i, 2]
+        f0 = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3] - x
+        f1 = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3] - y
+        f2 = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3] - z
+        v0, v1, v2 = velocity[i, 0], velocity[i, 1], velocity[i, 2]
+        k = object_index[i]
+        hit = k >= 0
+        safe = k if hit else 0
+        if hit and is_moving[safe]:
+            r, d0, d1, d2 = next_inverse, displacement[i, 0], displacement[i, 1], displacement[i, 2]
+            f0 = f0 + (r[0, 0] * d0 + r[0, 1] * d1 + r[0, 2] * d2 + r[0, 3])
+            f1 = f1 + (r[1, 0] * d0 + r[1, 1] * d1 + r[1, 2] * d2 + r[1, 3])
+            f2 = f2 + (r[2, 0] * d0 + r[2, 1] * d1 + r[2, 2] * d2 + r[2, 3])
+            r = now_inverse
+            v0, v1, v2 = (
+                r[0, 0] * v0 + r[0, 1] * v1 + r[0, 2] * v2 + r[0, 3],
+                r[1, 0] * v0 + r[1, 1] * v1 + r[1, 2] * v2 + r[1, 3],
+                r[2, 0] * v0 + r[2, 1] * v1 + r[2, 2] * v2 + r[2, 3],
+            )
+        flow32[i, 0], flow32[i, 1], flow32[i, 2] = np.float32(f0), np.float32(f1), np.float32(f2)
+        velocity32[i, 0], velocity32[i, 1], velocity32[i, 2] = np.float32(v0), np.float32(v1), np.float32(v2)
+        on_ego = hit and is_ego_body[safe]
+        ego_body[i] = on_ego
+        valid[i] = (clutter_kind[i] == 0 or clutter_flow_valid) and not on_ego
+        category[i] = categories[safe] if hit else 0
+        instance[i] = instance_ids[safe] if hit else 0
+        ground[i] = hit and is_ground[safe]

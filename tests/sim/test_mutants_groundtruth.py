@@ -10,7 +10,9 @@ E p - p with E = next_pose^-1 pose.
 import math
 
 import numpy as np
+import pytest
 
+import sim.groundtruth as groundtruth
 from sim.groundtruth import lidar_truth
 from sim.motion import RigidMotion
 from sim.scene import SceneObject
@@ -18,6 +20,12 @@ from tests.sim.scenes import box_asset, plane_asset, scene_of
 
 V, W, DT = 8.0, 0.5, 0.1
 C0 = np.array([20.0, -4.0, 0.0])
+
+
+@pytest.fixture(autouse=True, params=[True, False], ids=["compiled", "numpy"])
+def _both_paths(request, monkeypatch):
+    """Every oracle here holds on the compiled truth pass and on the numpy reference."""
+    monkeypatch.setattr(groundtruth, "USE_COMPILED", request.param)
 
 
 def _rz(a: float) -> np.ndarray:

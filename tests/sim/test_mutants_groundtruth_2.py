@@ -152,8 +152,10 @@ def test_ranks_counts_within_each_run_and_of_no_runs():
     assert _ranks(np.zeros(0, np.int64)).shape == (0,)
 
 
-def test_truth_of_a_moving_object_0_and_of_clutter_in_a_one_object_scene():
+@pytest.mark.parametrize("compiled", [True, False])
+def test_truth_of_a_moving_object_0_and_of_clutter_in_a_one_object_scene(compiled, monkeypatch):
     """Object index 0 is a moving car (ego at rest, identity poses: the flow is the displacement)."""
+    monkeypatch.setattr(groundtruth, "USE_COMPILED", compiled)
     scene = scene_of(SceneObject(box_asset(), RigidMotion(tuple(C0), 0.0, (V, 0.0, 0.0), W), 3))
     t = np.array([0.02, 0.05, 0.0])
     world = np.array([np.add(C0, [1.0, 0.5, 0.3]), np.add(C0, [-1.5, 0.2, 1.0]), [5.0, 5.0, 0.0]])

@@ -1,5 +1,7 @@
 """The compiled truth pass (planar motions, every moving point in one pass) equals the numpy reference
-object by object, bit for bit, on library scenarios' frames: flow and velocity of every point."""
+object by object, bit for bit, on library scenarios' frames: flow, velocity and labels of every point."""
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -33,5 +35,6 @@ def test_compiled_truth_equals_the_numpy_reference(scenario, planar, monkeypatch
     assert (sum(compiled_points) > 1000) == planar  # which path moved the points
     moving = np.flatnonzero(np.any(reference.velocity_mps != 0, axis=1))
     assert len(moving) > 1000
-    for name in ("flow_m", "velocity_mps"):
-        assert getattr(fast, name).tobytes() == getattr(reference, name).tobytes(), name
+    for f in dataclasses.fields(reference):  # flow, velocity and every label (the compiled truth pass)
+        a, b = getattr(fast, f.name), getattr(reference, f.name)
+        assert (a is None and b is None) or (a.dtype == b.dtype and a.tobytes() == b.tobytes()), f.name
