@@ -389,7 +389,10 @@ def detect(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detec
     """Threshold with fluctuation, random dropouts, range noise and intensity speckle.
 
     Random numbers are drawn only for rays with a return in range, in ray order: deterministic per input.
+    USE_COMPILED: the arithmetic after the draws in compiled passes (`_detect_compiled`), the same bits.
     """
+    if USE_COMPILED:
+        return _detect_compiled(spec, returns, rng)
     n = len(returns.range_m)
     candidates = np.flatnonzero((returns.power_ratio > 0) & (returns.range_m <= spec.max_range_m))
     ratio = returns.power_ratio[candidates]
@@ -407,3 +410,86 @@ def detect(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detec
     detected = np.zeros(n, bool)
     detected[rows] = True
     return Detections(detected, np.maximum(measured, spec.min_range_m), reported.astype(np.float32), rows)
+
+
+def _detect_compiled(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detections:
+    """`detect` with the same draws and the same numpy log10 / exp (their bits are numpy's), the rest per
+    candidate in two compiled passes in its order."""
+    n = len(returns.range_m)
+    candidates = np.flatnonzero((returns.power_ratio > 0) & (returns.range_m <= spec.max_range_m))
+    ratio = returns.power_ratio[candidates]
+    draws = rng.standard_normal((3, len(candidates)))
+    uniform = rng.random(len(candidates))
+    margin_db = 10.0 * np.log10(ratio)
+    m = len(candidates)
+    rows, measured, exponent = np.empty(m, np.int64), np.empty(m), np.empty(m)
+    s = spec.intensity_speckle
+    kept = _keep_and_range(
+        candidates,
+        ratio,
+        margin_db,
+        draws,
+        uniform,
+        spec.dropout_probability,
+        spec.detection_sigma_db,
+        spec.range_noise_m**2,
+        spec.range_noise_threshold_m**2,
+        returns.range_m,
+        spec.min_range_m,
+        s,
+        0.5 * s * s,
+        rows,
+        measured,
+        exponent,
+    )
+    rows, measured = rows[:kept], measured[:kept]
+    speckle = np.exp(exponent[:kept])
+    reported = np.empty(kept, np.float32)
+    _report_intensity(returns.intensity, rows, speckle, spec.intensity_levels, reported)
+    detected = np.zeros(n, bool)
+    detected[rows] = True
+    return Detections(detected, measured, reported, rows)
+
+
+@numba.njit(cache=True, nogil=True)
+def _keep_and_range(
+    candidates: Array,
+    ratio: Array,
+    margin_db: Array,
+    draws: Array,
+    uniform: Array,
+    dropout_probability: float,
+    sigma_db: float,
+    noise2: float,
+    threshold_noise2: float,
+    range_m: Array,
+    min_range_m: float,
+    speckle: float,
+    half_speckle2: float,
+    rows: Array,
+    measured: Array,
+    exponent: Array,
+) -> int:  # pragma: no cover - compiled; checked against the numpy path in the tests
+    """`detect`'s threshold, dropout and range noise per candidate: writes the kept rays, their measured
+    ranges and speckle exponents at the front of rows / measured / exponent; returns how many."""
+    kept = 0
+    for j in range(len(candidates)):
+        if margin_db[j] + sigma_db * draws[0, j] > 0 and not uniform[j] < dropout_probability:
+            sigma = np.sqrt(noise2 + threshold_noise2 / ratio[j])
+            r = range_m[candidates[j]] + sigma * draws[1, j]
+            rows[kept] = candidates[j]
+            measured[kept] = r if r >= min_range_m else min_range_m  # np.maximum's choice
+            exponent[kept] = speckle * draws[2, j] - half_speckle2
+            kept += 1
+    return kept
+
+
+@numba.njit(cache=True, nogil=True)
+def _report_intensity(
+    intensity: Array, rows: Array, speckle: Array, levels: int, reported: Array
+) -> None:  # pragma: no cover - compiled; checked against the numpy path in the tests
+    """`detect`'s reported intensity per kept ray: speckled, clipped to [0, 1], rounded to the levels."""
+    for j in range(len(rows)):
+        raw = intensity[rows[j]] * speckle[j]
+        clipped = min(max(raw, 0.0), 1.0)
+        reported[j] = np.float32(np.rint(clipped * levels) / levels)

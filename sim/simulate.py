@@ -221,14 +221,16 @@ class Simulator:
             returns = apply_lidar_weather(
                 spec, weather, rays, hits, reflectivity, self.rng(k, index, stream=1), extra
             )
-        beam = np.arange(len(rays))  # beam of each return; the footprint merges sub-rays into returns
-        mixed, other = np.zeros(len(rays), np.float32), np.full(len(rays), -1, np.int32)
-        if footprint:
-            fp = beam_returns(spec, beams, returns)
-            rays, beam, returns = fp.rays, fp.beam, fp.returns
-            mixed, other = fp.mixed_fraction, fp.other_object
+        fp = beam_returns(spec, beams, returns) if footprint else None
+        if fp is not None:  # the footprint merges sub-rays into returns along their beams
+            rays, returns = fp.rays, fp.returns
         det = detect(spec, returns, self.rng(k, index))
         d = det.rows  # the detected rays, in firing order
+        beam = d if fp is None else fp.beam[d]  # the beam of each detected return
+        if fp is None:
+            mixed, other = np.zeros(len(d), np.float32), np.full(len(d), -1, np.int32)
+        else:
+            mixed, other = fp.mixed_fraction[d], fp.other_object[d]
         t = rays.times_s[d]
         ego = self.scene.ego
         placed = None
@@ -251,8 +253,8 @@ class Simulator:
             returns.object_index[d],
             returns.clutter_kind[d],
             source,
-            mixed[d],
-            other[d],
+            mixed,
+            other,
         )
 
     def _place_numpy(
@@ -265,8 +267,8 @@ class Simulator:
         frame_time_s: float,
     ) -> tuple[Array, Array]:
         """The numpy reference of sim.lidar.place_points, with a wrong calibration too: world positions
-        (D, 3) of the points measured at range_m (D,) along the detected rays d (D,) of `rays` (beam: each
-        ray's beam in the sweep), and their stored ego-frame coordinates (D, 3) (per timing)."""
+        (D, 3) of the points measured at range_m (D,) along the detected rays d (D,) of `rays` (beam (D,):
+        their beams in the sweep), and their stored ego-frame coordinates (D, 3) (per timing)."""
         o, u, t = np.take(rays.origins_m, d, axis=0), np.take(rays.directions, d, axis=0), rays.times_s[d]
         # the measured point on the physical ray: the material point whose motion is its truth
         world_meas = o + range_m[:, None] * u
@@ -279,7 +281,7 @@ class Simulator:
                 self.scene.ego,
                 frame_time_s,
                 self.config.timing,
-                rows=beam[d],
+                rows=beam,
             )
             world_stored = believed.origins_m + range_m[:, None] * believed.directions
         ego = self.scene.ego

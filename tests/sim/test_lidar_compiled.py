@@ -10,7 +10,16 @@ import pytest
 import sim.lidar as lidar
 from scenarios.build import build
 from scenarios.spec import load_scenario
-from sim.lidar import Timing, clear_returns, hard_target_returns, place_points, rig_sweeps, sweep_rays
+from sim.lidar import (
+    Returns,
+    Timing,
+    clear_returns,
+    detect,
+    hard_target_returns,
+    place_points,
+    rig_sweeps,
+    sweep_rays,
+)
 from sim.materials import reflectivity_of
 from sim.motion import PosesAt, RigidMotion
 from sim.rig import truckscenes_rig
@@ -43,6 +52,30 @@ def test_compiled_sweep_equals_the_numpy_sweep(timing, monkeypatch):
     assert origins.tobytes() == np.concatenate([r.origins_m for r in reference]).tobytes()
     assert directions.tobytes() == np.concatenate([r.directions for r in reference]).tobytes()
     assert times.tobytes() == np.concatenate([r.times_s for r in reference]).tobytes()
+
+
+def test_compiled_detection_equals_the_numpy_detection(monkeypatch):
+    """Returns spread over the whole range (misses, below the minimum and beyond the maximum range, weak and
+    strong, intensities above 1 that clip, noise that would put a range below the minimum): the same
+    detected rays, measured ranges and reported intensities, bit for bit, from the same draws."""
+    spec = dataclasses.replace(truckscenes_rig().lidars[0].spec, range_noise_threshold_m=2.0)
+    gen = np.random.default_rng(7)
+    n = 50_000
+    range_m = gen.uniform(0.0, 1.2 * spec.max_range_m, n)
+    range_m[gen.random(n) < 0.1] = np.inf
+    intensity = gen.uniform(0.0, 1.5, n) * (range_m < np.inf)
+    power = np.where(
+        range_m < np.inf, intensity * (spec.range_at_10pct_m / np.maximum(range_m, 1.0)) ** 2, 0.0
+    )
+    returns = Returns(range_m, power, intensity, np.zeros(n, np.int32), np.zeros(n, np.uint8))
+    fast = detect(spec, returns, np.random.default_rng([1, 2]))
+    monkeypatch.setattr(lidar, "USE_COMPILED", False)
+    reference = detect(spec, returns, np.random.default_rng([1, 2]))
+    assert 1000 < len(reference.rows) < n // 2
+    assert (reference.range_m == spec.min_range_m).any() and (reference.intensity == 1.0).any()
+    for f in dataclasses.fields(reference):
+        a, b = getattr(fast, f.name), getattr(reference, f.name)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), f.name
 
 
 @pytest.fixture(scope="module")
