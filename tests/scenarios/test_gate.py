@@ -70,12 +70,13 @@ def test_injected_dogflow_regression_fails_the_gate(hook, expected):
 
 
 def test_one_sample_lidar_timing_offset_changes_the_simulated_output(monkeypatch):
-    original = sim.simulate.sweep_rays
+    original = sim.simulate.rig_sweeps  # every lidar's sweep of a frame (sim.lidar.rig_sweeps)
 
-    def one_sample_late(lidar, ego, frame_time_s, timing):
-        return original(lidar, ego, frame_time_s + lidar.spec.sweep_s / lidar.spec.azimuth_columns, timing)
+    def one_sample_late(lidars, ego, frame_time_s, timing):
+        spec = lidars[0].spec
+        return original(lidars, ego, frame_time_s + spec.sweep_s / spec.azimuth_columns, timing)
 
-    monkeypatch.setattr(sim.simulate, "sweep_rays", one_sample_late)
+    monkeypatch.setattr(sim.simulate, "rig_sweeps", one_sample_late)
     full = load_suite("default")
     suite = dataclasses.replace(
         full, cells=full.cells[:1], checks=[c for c in full.checks if c.cell == full.cells[0].name]
