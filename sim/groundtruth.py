@@ -335,7 +335,7 @@ def _lidar_truth_compiled(
     valid, ground, ego_body = np.empty(n, bool), np.empty(n, bool), np.empty(n, bool)
     category, instance = np.empty(n, np.uint8), np.empty(n, np.int32)
     _truth_pass(
-        np.ascontiguousarray(stored_m, np.float64),
+        stored_m,
         object_index,
         clutter_kind,
         velocity,
