@@ -394,11 +394,8 @@ def detect(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detec
     if USE_COMPILED:
         return _detect_compiled(spec, returns, rng)
     n = len(returns.range_m)
-    candidates = np.flatnonzero((returns.power_ratio > 0) & (returns.range_m <= spec.max_range_m))
-    ratio = returns.power_ratio[candidates]
-    draws = rng.standard_normal((3, len(candidates)))
-    dropout = rng.random(len(candidates)) < spec.dropout_probability
-    margin_db = 10.0 * np.log10(ratio)
+    candidates, ratio, draws, uniform, margin_db = _candidates_and_draws(spec, returns, rng)
+    dropout = uniform < spec.dropout_probability
     keep = (margin_db + spec.detection_sigma_db * draws[0] > 0) & ~dropout
     rows, ratio = candidates[keep], ratio[keep]
     sigma = np.sqrt(spec.range_noise_m**2 + spec.range_noise_threshold_m**2 / ratio)
@@ -412,15 +409,24 @@ def detect(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detec
     return Detections(detected, np.maximum(measured, spec.min_range_m), reported.astype(np.float32), rows)
 
 
-def _detect_compiled(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detections:
-    """`detect` with the same draws and the same numpy log10 / exp (their bits are numpy's), the rest per
-    candidate in two compiled passes in its order."""
-    n = len(returns.range_m)
+def _candidates_and_draws(
+    spec: LidarSpec, returns: Returns, rng: np.random.Generator
+) -> tuple[Array, Array, Array, Array, Array]:
+    """The rays with a return in range (C,), their power ratios (C,), the draws in their fixed order (normal
+    (3, C): fluctuation, range noise, speckle; uniform (C,): dropout) and the margins (C,) in dB: both
+    detection paths share them, so their random streams cannot drift apart."""
     candidates = np.flatnonzero((returns.power_ratio > 0) & (returns.range_m <= spec.max_range_m))
     ratio = returns.power_ratio[candidates]
     draws = rng.standard_normal((3, len(candidates)))
     uniform = rng.random(len(candidates))
-    margin_db = 10.0 * np.log10(ratio)
+    return candidates, ratio, draws, uniform, 10.0 * np.log10(ratio)
+
+
+def _detect_compiled(spec: LidarSpec, returns: Returns, rng: np.random.Generator) -> Detections:
+    """`detect` with the same draws and the same numpy log10 / exp (their bits are numpy's), the rest per
+    candidate in two compiled passes in its order."""
+    n = len(returns.range_m)
+    candidates, ratio, draws, uniform, margin_db = _candidates_and_draws(spec, returns, rng)
     m = len(candidates)
     rows, measured, exponent = np.empty(m, np.int64), np.empty(m), np.empty(m)
     s = spec.intensity_speckle
@@ -478,7 +484,8 @@ def _keep_and_range(
             sigma = np.sqrt(noise2 + threshold_noise2 / ratio[j])
             r = range_m[candidates[j]] + sigma * draws[1, j]
             rows[kept] = candidates[j]
-            measured[kept] = r if r >= min_range_m else min_range_m  # np.maximum's choice
+            # np.maximum's choice, NaN included (it propagates)
+            measured[kept] = r if (r >= min_range_m or r != r) else min_range_m
             exponent[kept] = speckle * draws[2, j] - half_speckle2
             kept += 1
     return kept

@@ -212,15 +212,15 @@ class Simulator:
         weather = self.config.weather
         if weather.is_clear and lidar.USE_COMPILED:  # the clear path draws no weather numbers
             returns = clear_returns(spec, hits, *self._reflectivity_by_triangle)
-        elif weather.is_clear:
-            reflectivity = reflectivity_of(self.scene.hit_material(hits.object_index, hits.triangle_index))
-            returns = hard_target_returns(spec, hits, reflectivity)
         else:
             reflectivity = reflectivity_of(self.scene.hit_material(hits.object_index, hits.triangle_index))
-            reflectivity, extra = self._surface_clutter(index, k, rays, hits, reflectivity)
-            returns = apply_lidar_weather(
-                spec, weather, rays, hits, reflectivity, self.rng(k, index, stream=1), extra
-            )
+            if weather.is_clear:
+                returns = hard_target_returns(spec, hits, reflectivity)
+            else:
+                reflectivity, extra = self._surface_clutter(index, k, rays, hits, reflectivity)
+                returns = apply_lidar_weather(
+                    spec, weather, rays, hits, reflectivity, self.rng(k, index, stream=1), extra
+                )
         fp = beam_returns(spec, beams, returns) if footprint else None
         if fp is not None:  # the footprint merges sub-rays into returns along their beams
             rays, returns = fp.rays, fp.returns

@@ -168,7 +168,11 @@ def _keys_kernel(
         i_r = np.int64(np.floor(range_m[i] / d_r))
         i_a = np.int64(np.floor(sin_az[i] / d_sin))
         i_e = np.int64(np.floor(el[i] / d_el))
-        i_v = np.int64(min(max(np.floor((v[i] + v_max) / d_v), 0.0), bins - 1.0))
+        i_v = np.int64(np.floor((v[i] + v_max) / d_v))  # cast, then clip, as `_indices` (NaN: bin 0)
+        if i_v < 0:
+            i_v = np.int64(0)
+        elif i_v > bins - 1:
+            i_v = np.int64(bins - 1)
         k = i_r << (_AZIMUTH_BITS + _ELEVATION_BITS + _DOPPLER_BITS)
         k |= (i_a + _OFFSET_A) << (_ELEVATION_BITS + _DOPPLER_BITS)
         k |= (i_e + _OFFSET_E) << _DOPPLER_BITS

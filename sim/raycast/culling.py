@@ -20,16 +20,13 @@ COS_MARGIN = 1e-6  # float32 rounding of the cone test's dot product
 
 
 class DirectionBins:
-    """Rays (N,) bucketed by the azimuth of their directions (N, 3): `order` (N,) the rows by bucket,
-    `start` (AZIMUTH_BINS + 1,) where each bucket begins in it."""
+    """Rays (N,) bucketed by the azimuth of their directions (N, 3): `order` (N,) the rows by bucket."""
 
     def __init__(self, d32: Array):
         azimuth = np.arctan2(d32[:, 1], d32[:, 0]).astype(np.float64)
         scale = AZIMUTH_BINS / (2.0 * np.pi)
         bins = np.clip(((azimuth + np.pi) * scale).astype(np.int64), 0, AZIMUTH_BINS - 1).astype(np.int16)
         self.order = np.argsort(bins, kind="stable")  # radix sort on int16: O(N)
-        counts = np.bincount(bins, minlength=AZIMUTH_BINS)
-        self.start = np.concatenate([[0], np.cumsum(counts)])
 
 
 def cone_test(d32: Array, rows: Array, axis: Array, cos_half: float) -> Array:

@@ -525,13 +525,19 @@ def ray_faults(o: Array, d: Array) -> tuple[bool, bool, float]:  # pragma: no co
     return o_finite, d_finite, err
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _far_limit(tfar: float) -> float:  # pragma: no cover - compiled
+    """A backend's far limit of a float64 limit tfar, before its float32 rounding: tfar (1 + 1e-6) + 1e-4
+    (float32 rounding at the range limit; the float64 refinement decides), at most 3e38."""
+    return min(tfar * (1 + 1e-6) + 1e-4, 3.0e38)
+
+
 @numba.njit(cache=True, nogil=True)
 def far_limits(tfar: Array) -> Array:  # pragma: no cover - compiled; checked against numpy in the tests
-    """The backends' float32 far limits (N,) of float64 limits tfar (N,): tfar (1 + 1e-6) + 1e-4 (float32
-    rounding at the range limit; the float64 refinement decides), at most 3e38, rounded to float32."""
+    """The backends' float32 far limits (N,) of float64 limits tfar (N,) (`_far_limit`, rounded)."""
     out = np.empty(len(tfar), np.float32)
     for i in range(len(tfar)):
-        out[i] = min(tfar[i] * (1 + 1e-6) + 1e-4, 3.0e38)
+        out[i] = _far_limit(tfar[i])
     return out
 
 
@@ -632,7 +638,7 @@ def take_nearest_hits(
             continue
         i = rows[near[m]]
         dist = t0[m] + t[m]
-        if taken[i] and (sphere_start[m] > best[i] or dist > min(best[i] * (1 + 1e-6) + 1e-4, 3.0e38)):
+        if taken[i] and (sphere_start[m] > best[i] or dist > _far_limit(best[i])):
             continue
         obj[i], tri[i], best[i] = object_of_geometry[geom[m]], prim[m], dist
         pose_row[i] = pose_of_pair[m]

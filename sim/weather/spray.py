@@ -157,6 +157,14 @@ def track_plumes(scene: Scene, weather: Weather, time_s: float) -> list[tuple[in
     return out
 
 
+def plumes_by_source(tracks: list[tuple[int, TrackPlume]]) -> tuple[list[list[TrackPlume]], list[int]]:
+    """The tracks (vehicle index, plume track) grouped into one plume per vehicle and species, in
+    (vehicle, species kind) order, and each plume's source vehicle."""
+    keys = sorted({(i, p.species.kind) for i, p in tracks})
+    plumes = [[p for i, p in tracks if (i, p.species.kind) == key] for key in keys]
+    return plumes, [i for i, _ in keys]
+
+
 def plume_returns(
     spec: LidarSpec,
     weather: Weather,
@@ -193,9 +201,7 @@ def plume_returns(
         return Particles.concatenate([])
     thr = detection_threshold(spec)
     floor = min_candidate_ratio(spec, model)
-    keys = sorted({(i, p.species.kind) for i, p in tracks})  # a plume per vehicle and species
-    plumes = [[p for i, p in tracks if (i, p.species.kind) == key] for key in keys]
-    sources = [i for i, _ in keys]
+    plumes, sources = plumes_by_source(tracks)
     on = (_sweep_compiled if compiled else _sweep_numpy)(spec, weather, plumes, scene, sources, rays, limit_m)
     if not (on.hard.any() or len(on.echo_rows)):
         return Particles.concatenate([])
@@ -452,7 +458,8 @@ def _crossings_numpy(
     echo_m: float,
     floor_depth: float,
 ) -> Crossings:
-    """`Crossings` in whole-array numpy steps: the reference of spray_kernel.plume_crossings."""
+    """`Crossings` of one plume in whole-array numpy steps: the per-plume step of `_sweep_numpy`, the
+    reference of spray_kernel.sweep_plumes."""
     body = BodyRays(*columns).to_body(poses, group)
     t0, t1 = wedge_interval(plume, body, model.overlap_start_m, reach_m)
     rows = np.flatnonzero(t1 > t0)

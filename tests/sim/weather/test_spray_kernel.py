@@ -21,6 +21,7 @@ from sim.weather.spray import (
     _sweep_numpy,
     cloud_echo,
     plume_returns,
+    plumes_by_source,
     track_plumes,
 )
 from sim.weather.surface import SurfaceModel
@@ -127,8 +128,7 @@ def test_compiled_sweep_equals_the_numpy_reference_field_by_field(weather):
     sim = convoy(weather)
     rays, limit = hand_built_beams()
     tracks = track_plumes(sim.scene, weather, 0.0)
-    plumes = [[p for i, p in tracks if i == index] for index in sorted({i for i, _ in tracks})]
-    sources = sorted({i for i, _ in tracks})
+    plumes, sources = plumes_by_source(tracks)
     found = [
         find(SPEC, weather, plumes, sim.scene, sources, rays, limit)
         for find in (_sweep_numpy, _sweep_compiled)
