@@ -91,8 +91,9 @@ def _differing_arrays(a: FlowEstimate, b: FlowEstimate) -> list[str]:
 
 def _hdbscan_floor(pair, cfg: DoGFlowConfig, est: FlowEstimate, repeat: int) -> tuple[float, float, bool]:
     """On this pair's clustering input: best seconds of `repeat` runs of the `hdbscan` package's fit alone
-    (what no pipeline calling it beats), of its spanning tree + single-linkage tree alone (the part the
-    pipeline keeps), and whether the package's labels are the pipeline's bit for bit."""
+    with the preset's spanning tree (`lidar.spanning_tree`: the package's exact or approximate mode), of
+    its approximate spanning + single-linkage tree alone (the part an `approximate` pipeline keeps), and
+    whether the package's labels are the pipeline's bit for bit."""
     import hdbscan
 
     idx = np.flatnonzero(est.cluster_input)
@@ -108,6 +109,7 @@ def _hdbscan_floor(pair, cfg: DoGFlowConfig, est: FlowEstimate, repeat: int) -> 
             min_cluster_size=cfg.lidar.min_cluster_size,
             min_samples=cfg.lidar.min_samples,
             cluster_selection_epsilon=cfg.lidar.cluster_selection_epsilon_m,
+            approx_min_span_tree=cfg.lidar.spanning_tree == "approximate",
             core_dist_n_jobs=1,
         ).fit_predict(x)
         fit = min(fit, time.perf_counter() - start)
@@ -314,8 +316,8 @@ def main() -> None:
             floor, tree, labels_same = _hdbscan_floor(pair, cfg, fast, args.repeat)
             print(
                 f"hdbscan package alone on this input, best of {args.repeat}: {floor * 1e3:.1f} ms "
-                f"(pair / package {total_fast / floor:.2f}), of which its spanning + single-linkage tree "
-                f"{tree * 1e3:.1f} ms (kept by the pipeline); its labels "
+                f"(pair / package {total_fast / floor:.2f}; its {cfg.lidar.spanning_tree} tree), "
+                f"its approximate spanning + single-linkage tree alone {tree * 1e3:.1f} ms; its labels "
                 f"{'bit-identical to' if labels_same else 'NOT compared with / differ from'} the pipeline's"
             )
             _spanning_trees(pair, cfg, args.repeat, ground)
