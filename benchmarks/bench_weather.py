@@ -74,14 +74,14 @@ def main() -> None:
     print(
         f"highway scene, rig {rig.name}: {len(rig.lidars)} lidars, {rays:,} rays/frame, {args.frames} frames"
     )
-    print(
-        f"{'weather':15s}{'clear ms':>9s}{'frame ms':>9s}{'ratio':>7s}{'model ms':>9s}{'adds':>7s}"
-        f"{'points':>9s}{'clutter':>9s}"
-    )
+    presets = {} if args.road_only else {n: p for n, p in WEATHER_PRESETS.items() if not p.is_clear}
+    if presets:
+        print(
+            f"{'weather':15s}{'clear ms':>9s}{'frame ms':>9s}{'ratio':>7s}{'model ms':>9s}{'adds':>7s}"
+            f"{'points':>9s}{'clutter':>9s}"
+        )
     worst_frame = worst_model = 0.0
-    for name, preset in WEATHER_PRESETS.items():
-        if preset.is_clear or args.road_only:
-            continue
+    for name, preset in presets.items():
         weather = dataclasses.replace(preset, spray=False, water_film_mm=0.0, road_snow_cover=0.0)
         sim = Simulator(scene, rig, 0, SimConfig(weather=weather))
         sim.caster = clear.caster  # the same scene: share the built BVHs, time only the frame
@@ -104,7 +104,7 @@ def main() -> None:
             f"{name:15s}{c_ms:9.1f}{w_ms:9.1f}{w_ms / c_ms:7.2f}{model_ms:9.1f}{100 * model_ms / c_ms:6.0f}%"
             f"{statistics.median(points):9,.0f}{statistics.median(clutter):9,.0f}"
         )
-    if not args.road_only:
+    if presets:
         print(
             f"largest frame ratio weather / clear: {worst_frame:.2f}; largest model share: {worst_model:.0%}"
         )

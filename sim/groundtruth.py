@@ -52,7 +52,9 @@ def _rows_by_object(object_index: Array, is_static: Array) -> list[tuple[int, Ar
     return [(int(object_index[r[0]]), r) for r in np.split(rows, cuts)]
 
 
-USE_COMPILED = True  # the compiled pass for planar motions; False: object_motion_numpy for every object
+# the compiled passes (planar motions in object_motion, the per-point truth in lidar_truth); False: the
+# numpy references (object_motion_numpy for every object, flow_and_velocity)
+USE_COMPILED = True
 
 
 def object_motion(

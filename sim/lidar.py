@@ -33,8 +33,9 @@ Array = np.ndarray
 REFERENCE_REFLECTIVITY = 0.1  # datasheet max range is quoted for a 10 % Lambertian target
 
 USE_COMPILED = True
-"""The per-ray passes (sweep expansion, clear-weather returns, point placement) through numba kernels doing
-the numpy reference's float64 operations in its order (the same bits); False: the numpy reference."""
+"""The per-ray passes (sweep expansion, clear-weather returns, detection after the draws, point placement)
+through numba kernels doing the numpy reference's float64 operations in its order (the same bits); False:
+the numpy reference."""
 
 
 class Timing(StrEnum):

@@ -11,7 +11,8 @@ Scatterers in one cell merge into one detection: its mean SNR is the sum of thei
 range, direction and Doppler are their power-weighted means, and its ground truth is that of the strongest
 contributor (`dominant`). Two returns farther apart than one cell in any coordinate therefore never merge;
 returns in the same cell always do, so objects side by side at the same range and speed merge when their
-nearest parts share azimuth cells. Vectorised: integer keys, np.unique, bincount.
+nearest parts share azimuth cells. Integer keys, their unique cells and the peak search compiled (numba);
+the numpy reference uses np.unique and bincount (`merge_numpy`).
 """
 
 from __future__ import annotations

@@ -1,7 +1,10 @@
-"""Compiled range spread of the direct returns: `scatterers.direct_scatterers` in three per-point passes.
+"""Compiled per-point passes of the radar's scatterers: the range spread of the direct returns
+(`scatterers.direct_scatterers`, three passes) and the hit patches' motion (`patch_motion`, for
+`scatterers.surface_returns`).
 
-The numpy reference is `scatterers.direct_scatterers_numpy`; these kernels make the same floating-point
-operations in the same order, so the results are equal bit for bit (tests/sim/radar/test_radar_spread.py):
+The numpy references are `scatterers.direct_scatterers_numpy` and `scatterers.surface_returns_numpy`; these
+kernels make the same floating-point operations in the same order, so the results are equal bit for bit
+(tests/sim/radar/test_radar_kernels.py):
 products and sums rounded one by one (numba does not contract them into fused multiply-adds), the 3-vector
 dots in the order np.einsum("ij,ij->i") adds C-contiguous rows (0 + ((x0 y0 + x2 y2) + x1 y1)), the rotations
 into the world frame left to numpy (BLAS), and no transcendental function.

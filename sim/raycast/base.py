@@ -186,15 +186,12 @@ class ActorPoses:
 class _Reached:
     """The R moving meshes the rays of a cast may reach: slots (R,) into the moving meshes; inside (R,)
     whether the rays start inside the swept sphere (the own body: every direction is a candidate); else
-    the cone from the rays' origins: unit axis (R, 3), cos of its half-angle (R,); the swept bounding
-    sphere itself: centres (R, 3) at mid-time and radii (R,)."""
+    the cone from the rays' origins: unit axis (R, 3), cos of its half-angle (R,)."""
 
     slots: Array
     inside: Array
     axes: Array
     cos_half: Array
-    centres: Array
-    swept: Array
 
 
 class _Rays:
@@ -468,12 +465,10 @@ class SceneCaster:
         if n == 0:
             return RayHits(np.array(tmax, dtype=np.float64), *_no_hits(0)[1:])
         if self.mode == "reference" or self._tilted:
-            return self._cast_reference(origins_m, directions, times, tmax, in_ego)
+            return self._cast_reference(origins_m, directions, times, tmax)
         return self._cast_fast(origins_m, directions, times, tmax, in_ego)
 
-    def _cast_reference(
-        self, origins_m: Array, directions: Array, times: Array, tmax: Array, in_ego: EgoFrameRays | None
-    ) -> RayHits:
+    def _cast_reference(self, origins_m: Array, directions: Array, times: Array, tmax: Array) -> RayHits:
         """The reference: the own body, then the static world and the actors mesh by mesh in numpy."""
         n = len(origins_m)
         best = np.array(tmax, dtype=np.float64)
@@ -565,7 +560,7 @@ class SceneCaster:
         safe = np.where(inside, 1.0, dist)
         cos_half = np.sqrt(1.0 - np.minimum(bound / safe, 1.0) ** 2)
         slot = np.asarray(slots, dtype=np.int64)[keep]
-        return _Reached(slot, inside, axes / safe[:, None], cos_half, centres[keep], swept[keep])
+        return _Reached(slot, inside, axes / safe[:, None], cos_half)
 
     def _sweep(self, slots: list[int], t_lo: float, t_hi: float) -> tuple[Array, Array]:
         """Bounding spheres of the meshes `slots` swept over [t_lo, t_hi]: centres (S, 3) at mid-time,

@@ -16,6 +16,7 @@ import numpy as np
 
 from dogflow.errors import InputError
 from sim.raycast.base import SceneCaster
+from sim.raycast.kernels import far_limits
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -92,8 +93,7 @@ class MitsubaIntersector:
         mi, dr = self._mi, self._dr
         o = mi.Point3f(np.ascontiguousarray(origins.T, dtype=np.float32))
         d = mi.Vector3f(np.ascontiguousarray(directions.T, dtype=np.float32))
-        # allow for float32 rounding at the range limit; the float64 refinement decides
-        far = mi.Float(np.minimum(tfar * (1 + 1e-6) + 1e-4, 3.0e38).astype(np.float32))
+        far = mi.Float(far_limits(np.ascontiguousarray(tfar, dtype=np.float64)))  # Embree's far limits
         ray = mi.Ray3f(o, d, far, mi.Float(0.0), mi.Color0f())
         si = self._scene.ray_intersect_preliminary(ray)
         t = np.array(si.t, dtype=np.float64)

@@ -35,9 +35,10 @@ depth still dims the hard target: it joins the beam's moment-matched Poisson dra
 The per-beam geometry (crossings, cells, depths, and their sums per beam over all plumes) runs in one
 pass of the numba kernel spray_kernel.sweep_plumes, which repeats the float operations of `_sweep_numpy`
 (per plume `_crossings_numpy`, then bincount) in the same order (bit-identical); the numpy functions
-here are its reference (`compiled=False`, or USE_COMPILED = False). The kernel takes two shortcuts that
-change no result: it culls a beam whose horizontal path cannot reach a plume's bounding box, and skips the
-cells of a crossing that stays beyond TRACK_TAIL_SIGMAS of every track (each of them would get 0.0). The
+here are its reference (`compiled=False`, or USE_COMPILED = False). The kernel takes three shortcuts that
+change no result: it culls a beam whose horizontal path cannot reach a plume's bounding box, skips the
+cells of a crossing that stays beyond TRACK_TAIL_SIGMAS of every track (each of them would get 0.0), and
+decides an echo cell without its log where a log-free bound already decides it (`_drawn`). The
 draws are numpy's in both, from the same Generator in the same order.
 """
 
@@ -338,9 +339,6 @@ class Crossings:
     cell_q: Array
     echo: Array
 
-    def __len__(self) -> int:
-        return len(self.rows)
-
 
 def _echo_drawn(cell_depth: Array, cell_q: Array, entry_m: Array, floor_depth: float) -> Array:
     """Whether an echo cell's droplets are drawn: unless the Chernoff bound of the Poisson count N (mean
@@ -442,7 +440,7 @@ def _kernel_arguments(
 
 
 def _beam_constants(spec: LidarSpec, p: TrackPlume) -> tuple[float, float, float, float]:
-    """aperture (m), divergence (mrad), droplet diameter (m) and Q of the kernels' `droplet_q`."""
+    """aperture (m), divergence (mrad), droplet diameter (m) and Q of the kernel's `_droplet_q`."""
     return spec.aperture_m, spec.beam_divergence_mrad, p.species.diameter_mm * 1e-3, EXTINCTION_EFFICIENCY
 
 
@@ -577,14 +575,14 @@ def wedge_interval(plume: list[TrackPlume], rays: BodyRays, t_lo: float, t_hi: A
 
 
 def _band(plume: list[TrackPlume]) -> tuple[float, float]:
-    """The y band (lo, hi) within 5 sigma_y(T) of the plume's tracks."""
+    """The y band (lo, hi) within TRACK_TAIL_SIGMAS sigma_y(T) of the plume's tracks."""
     p = plume[0]
-    reach = 5.0 * float(p.sigma_y_m(np.array(p.lifetime_s)))
+    reach = TRACK_TAIL_SIGMAS * float(p.sigma_y_m(np.array(p.lifetime_s)))
     return min(q.track_y_m for q in plume) - reach, max(q.track_y_m for q in plume) + reach
 
 
 def _wedge_constants(plume: list[TrackPlume]) -> Array:
-    """(7,) the wedge of spray_kernel.crossings: x_r, v, v_t, T, H, and the band lo, hi."""
+    """(7,) the wedge of spray_kernel.sweep_plumes: x_r, v, v_t, T, H, and the band lo, hi."""
     p = plume[0]
     lo, hi = _band(plume)
     return np.array(

@@ -8,9 +8,10 @@ and the beam's sums over the plumes. It repeats the reference's float operations
 fastmath: no reassociation or fused multiply-add; a cell edge's sigma_y is computed once and shared by
 the two cells that meet there, the same float), and the normal CDF is a table interpolation without exp
 (`TAIL`, spray.normal_cdf), so no library function can differ in the last bit (the one log, of the echo
-decision's Chernoff bound, decides a comparison with ln 1e-9). Two shortcuts leave every result as it
-is: `_cull` (a beam that cannot reach a plume's bounding box) and `_beyond_tracks` (a crossing whose
-cells would all get 0.0). `bilinear` is spray._bilinear. The random draws stay in numpy
+decision's Chernoff bound, decides a comparison with ln 1e-9). Three shortcuts leave every result as it
+is: `_cull` (a beam that cannot reach a plume's bounding box), `_beyond_tracks` (a crossing whose
+cells would all get 0.0) and `_drawn` (the echo decision without its log where a bound decides it).
+`bilinear` is spray._bilinear. The random draws stay in numpy
 (sim.weather.spray), from one Generator for both paths.
 """
 

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+import sim.groundtruth as groundtruth
 import sim.lidar as lidar
 from scenarios.build import build
 from scenarios.spec import load_scenario
@@ -146,6 +147,7 @@ def test_compiled_frame_equals_the_numpy_frame(scenario, planar, monkeypatch):
     fast = sim.lidar_frame(1)
     assert (sum(placed) > 10_000) == planar
     monkeypatch.setattr(lidar, "USE_COMPILED", False)
+    monkeypatch.setattr(groundtruth, "USE_COMPILED", False)
     reference = sim.lidar_frame(1)
     assert len(reference[0]) > 10_000
     for a, b in zip(fast, reference, strict=True):

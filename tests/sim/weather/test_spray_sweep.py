@@ -15,6 +15,7 @@ from sim.weather.spray import (
     BodyRays,
     _echo_drawn,
     _kernel_arguments,
+    plumes_by_source,
     segment_depth,
     split_uniform_in_sigma,
     track_plumes,
@@ -45,9 +46,7 @@ def probing_beams(sim, n: int = 6000) -> tuple[LidarRays, np.ndarray]:
 
 
 def plumes_of(sim):
-    tracks = track_plumes(sim.scene, RAIN, 0.0)
-    sources = sorted({i for i, _ in tracks})
-    return [[p for i, p in tracks if i == index] for index in sources], sources
+    return plumes_by_source(track_plumes(sim.scene, RAIN, 0.0))
 
 
 def test_the_box_cull_never_drops_a_beam_that_meets_a_wedge():
