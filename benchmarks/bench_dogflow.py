@@ -2,18 +2,19 @@
 
 Reference path = the same config with `as_reference()`: lsq_linear on every radar cluster, the `hdbscan`
 package's own fit on every clustering-input point, brute-force nearest neighbours everywhere (the fast path
-keeps the package's spanning tree and extracts the clusters with a compiled kernel). Both run on the same
+builds the spanning tree of `lidar.spanning_tree`, the package's approximate or the compiled exact
+one, and extracts the clusters with a compiled kernel). Both run on the same
 synthetic frame pair (~150k lidar points, ~3k radar points) in the same process, the HDBSCAN memo emptied
 before every run, the current scan's ground handed over as a sequence runner does (one ground
 segmentation per pair: the next scan's). The script prints per stage the best wall time of the repeats,
 their ratio and whether every array that stage produces is bit-identical; the stages other than HDBSCAN
-together; the whole pair against the `hdbscan` package's own time on that pair's clustering input, the
-part of it the pipeline keeps (its spanning tree: the floor now) and whether its labels are the
-pipeline's; `lidar.spanning_tree`: the compiled exact tree against the package's exact and approximate
-trees and the whole pair with either tree (alternated), and whether the exact labels are the package's
-exact-mode labels; a rerun that finds the labels memoised; whether every array of the two outputs is
-bit-identical (and any difference). It never asserts a time. On a shared machine take the ratios, not the
-absolute times.
+together; the whole pair against the `hdbscan` package's own fit on that pair's clustering input in the
+preset's tree mode, its approximate spanning tree alone (what an `approximate` pipeline keeps: its
+floor) and whether its labels are the pipeline's; `lidar.spanning_tree`: the compiled exact tree
+against the package's exact and approximate trees and the whole pair with either tree (alternated),
+and whether the exact labels are the package's exact-mode labels; a rerun that finds the labels
+memoised; whether every array of the two outputs is bit-identical (and any difference). It never asserts
+a time. On a shared machine take the ratios, not the absolute times.
 
     .venv/bin/python benchmarks/bench_dogflow.py [--repeat 3] [--ref-repeat 1] [--presets paper,released]
 """

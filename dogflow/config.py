@@ -179,7 +179,7 @@ class LidarClusteringConfig:
     # "all": HDBSCAN on every clustering input point, exactly as the method [paper, released]; "relevant":
     # only near seeds (a faster approximation, opt-in: it changes a few labels, see docs/dogflow-configs.md)
     scope: Literal["relevant", "all"] = bounded("all", choice("relevant", "all"))
-    # HDBSCAN's cluster extraction after the package's spanning tree: "compiled" (numba, the package's
+    # HDBSCAN's cluster extraction after the spanning tree (`spanning_tree`): "compiled" (numba, the package's
     # labels bit for bit, dogflow/stages/hdbscan_tree.py) or "package" (hdbscan.HDBSCAN.fit_predict, the
     # reference) [ours]
     extraction: Literal["compiled", "package"] = bounded("compiled", choice("compiled", "package"))

@@ -1,4 +1,4 @@
-"""HDBSCAN labels from the `hdbscan` package's own single-linkage tree, the rest compiled (numba).
+"""HDBSCAN labels from a single-linkage tree (the package's or the compiled exact one), extracted compiled.
 
 The package's fit is two parts: the approximate Boruvka minimum spanning tree of the mutual-reachability
 graph turned into a single-linkage tree (kept: `single_linkage`, the package's routine; the exact tree,

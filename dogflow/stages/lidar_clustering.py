@@ -123,7 +123,8 @@ def _hdbscan_fit(features: Array, config: LidarClusteringConfig, anchor: bool) -
         blob[:, 0] += 0.1 * np.arange(4 * size)
         x = np.vstack([features, blob])
     # the package drops non-finite rows and uses Prim's tree above 60 dimensions: only finite, low-dimensional
-    # input takes its Boruvka routine, which the compiled extraction reads
+    # input takes a compiled path (the package's Boruvka tree or the compiled exact one, then the compiled
+    # extraction)
     compiled = config.extraction == "compiled" and x.shape[1] <= 60 and bool(np.isfinite(x).all())
     exact = config.spanning_tree == "exact"
     min_samples = config.min_samples or config.min_cluster_size
@@ -132,7 +133,7 @@ def _hdbscan_fit(features: Array, config: LidarClusteringConfig, anchor: bool) -
         linkage = exact_single_linkage(x, min_samples) if exact else single_linkage(x, min_samples)
     if linkage is not None:
         labels = labels_from_linkage(linkage, config.min_cluster_size, config.cluster_selection_epsilon_m)
-    else:  # the reference, or an `hdbscan` without the private spanning-tree routine
+    else:  # the reference, non-finite or > 60-D input, or an `hdbscan` without the private routine
         labels = hdbscan.HDBSCAN(
             min_cluster_size=config.min_cluster_size,
             min_samples=config.min_samples,

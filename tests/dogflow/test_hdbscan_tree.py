@@ -135,8 +135,7 @@ def test_non_finite_features_take_the_package_fit(monkeypatch):
     rng = np.random.default_rng(4)
     x = _blobs(rng, 300, 3)
     x[7, 1] = np.nan
-    labels = lc._hdbscan_fit(x, LidarClusteringConfig(), anchor=False)
-    np.testing.assert_array_equal(
-        labels, _package(x, 5, None, LidarClusteringConfig().cluster_selection_epsilon_m)
-    )
+    cfg = LidarClusteringConfig(spanning_tree="approximate")
+    labels = lc._hdbscan_fit(x, cfg, anchor=False)
+    np.testing.assert_array_equal(labels, _package(x, 5, None, cfg.cluster_selection_epsilon_m))
     assert labels[7] == -1 and not called
