@@ -1,11 +1,10 @@
-"""HDBSCAN labels from a single-linkage tree (the package's or the compiled exact one), extracted compiled.
+"""HDBSCAN labels from a single-linkage tree, extracted compiled.
 
-The package's fit is two parts: the approximate Boruvka minimum spanning tree of the mutual-reachability
-graph turned into a single-linkage tree (kept: `single_linkage`, the package's routine; the exact tree,
-`lidar.spanning_tree = "exact"`, is `hdbscan_exact.exact_single_linkage`), then cluster
-extraction (replaced here: `labels_from_linkage`). The extraction follows the package's definition step by
-step, with its arithmetic and its orders, so the labels are the package's bit for bit (test
-`tests/dogflow/test_hdbscan_tree.py` against `hdbscan.HDBSCAN(...).fit_predict`):
+The package's fit is two parts: the Boruvka spanning tree of the mutual-reachability graph turned into a
+single-linkage tree (`hdbscan_boruvka.single_linkage`, exact or approximate, compiled, with the package's
+routine as its reference), then cluster extraction (replaced here: `labels_from_linkage`). The extraction
+follows the package's definition step by step, with its arithmetic and its orders, so the labels are the
+package's bit for bit (test `tests/dogflow/test_hdbscan_tree.py` against `hdbscan.HDBSCAN(...).fit_predict`):
 
 1. condense: walk the single-linkage tree breadth-first from the root (left child first); a split whose
    sides both hold >= min_cluster_size points makes two new clusters (numbered in walk order), a smaller
@@ -29,31 +28,6 @@ import numba
 import numpy as np
 
 Array = np.ndarray
-_LEAF_SIZE = 40  # the package's default KD-tree leaf size (HDBSCAN(leaf_size=40))
-
-
-def single_linkage(features: Array, min_samples: int) -> Array | None:
-    """(n - 1, 4) float64 single-linkage tree [left, right, distance, size] of features (n, d) float64, as
-    `hdbscan.HDBSCAN(min_samples=...)` builds it for euclidean data (approximate Boruvka MST on a KD-tree,
-    one core-distance job); None where this `hdbscan` version lacks the (private) routine."""
-    try:
-        from hdbscan.hdbscan_ import _hdbscan_boruvka_kdtree
-    except ImportError:
-        return None
-    n = len(features)
-    k = max(min(n - 1, min_samples), 1)  # the package clamps min_samples the same way
-    linkage, _ = _hdbscan_boruvka_kdtree(
-        features,
-        min_samples=k,
-        alpha=1.0,
-        metric="euclidean",
-        p=None,
-        leaf_size=_LEAF_SIZE,
-        approx_min_span_tree=True,
-        gen_min_span_tree=False,
-        core_dist_n_jobs=1,
-    )
-    return np.ascontiguousarray(linkage, np.float64)
 
 
 def labels_from_linkage(linkage: Array, min_cluster_size: int, epsilon: float) -> Array:

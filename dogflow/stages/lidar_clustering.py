@@ -18,8 +18,8 @@ from scipy.sparse.csgraph import connected_components
 from dogflow.config import LidarClusteringConfig
 from dogflow.neighbours import Backend, nearest
 from dogflow.stages.association import associate
-from dogflow.stages.hdbscan_exact import exact_single_linkage
-from dogflow.stages.hdbscan_tree import labels_from_linkage, single_linkage
+from dogflow.stages.hdbscan_boruvka import single_linkage
+from dogflow.stages.hdbscan_tree import labels_from_linkage
 
 Array = np.ndarray
 NOISE = -1
@@ -123,14 +123,13 @@ def _hdbscan_fit(features: Array, config: LidarClusteringConfig, anchor: bool) -
         blob[:, 0] += 0.1 * np.arange(4 * size)
         x = np.vstack([features, blob])
     # the package drops non-finite rows and uses Prim's tree above 60 dimensions: only finite, low-dimensional
-    # input takes a compiled path (the package's Boruvka tree or the compiled exact one, then the compiled
-    # extraction)
+    # input takes the compiled path (the spanning tree of `spanning_tree`, compiled or with
+    # hdbscan_boruvka.USE_COMPILED off the package's routine, then the compiled extraction)
     compiled = config.extraction == "compiled" and x.shape[1] <= 60 and bool(np.isfinite(x).all())
-    exact = config.spanning_tree == "exact"
-    min_samples = config.min_samples or config.min_cluster_size
+    approximate = config.spanning_tree == "approximate"
     linkage = None
     if compiled:
-        linkage = exact_single_linkage(x, min_samples) if exact else single_linkage(x, min_samples)
+        linkage = single_linkage(x, config.min_samples or config.min_cluster_size, approximate)
     if linkage is not None:
         labels = labels_from_linkage(linkage, config.min_cluster_size, config.cluster_selection_epsilon_m)
     else:  # the reference, non-finite or > 60-D input, or an `hdbscan` without the private routine
@@ -138,7 +137,7 @@ def _hdbscan_fit(features: Array, config: LidarClusteringConfig, anchor: bool) -
             min_cluster_size=config.min_cluster_size,
             min_samples=config.min_samples,
             cluster_selection_epsilon=config.cluster_selection_epsilon_m,
-            approx_min_span_tree=not exact,
+            approx_min_span_tree=approximate,
             core_dist_n_jobs=1,
         ).fit_predict(x)
     labels = np.asarray(labels[:n], np.int64)
@@ -148,6 +147,15 @@ def _hdbscan_fit(features: Array, config: LidarClusteringConfig, anchor: bool) -
         remap[used] = np.arange(len(used))
         labels = np.where(labels >= 0, remap[np.maximum(labels, 0)], NOISE)
     return labels
+
+
+def clustering_features(points_m: Array, intensity: Array, idx: Array, use_intensity: bool) -> Array:
+    """(len(idx), 3 or 4) float64 C-contiguous HDBSCAN features of the points idx: x, y, z in m, and with
+    `use_intensity` their intensity as a fourth coordinate (`use_intensity_feature`)."""
+    features = points_m[idx].astype(np.float64, copy=False)
+    if use_intensity:
+        features = np.column_stack([features, intensity[idx].astype(np.float64)])
+    return np.ascontiguousarray(features)
 
 
 def cluster_lidar(
@@ -175,9 +183,7 @@ def cluster_lidar(
         seeds = points_m[idx[seed[idx]]]
         dist, _ = nearest(points_m[idx], seeds, config.reach_m)
         idx = idx[dist < config.reach_m]
-    features = points_m[idx]
-    if config.use_intensity_feature:
-        features = np.column_stack([features, intensity[idx].astype(np.float64)])
+    features = clustering_features(points_m, intensity, idx, config.use_intensity_feature)
     labels[idx] = _hdbscan_labels(features, config, anchor=config.scope == "relevant")
     return labels
 

@@ -11,10 +11,11 @@ import hdbscan
 import numpy as np
 import pytest
 
-import dogflow.stages.hdbscan_tree as tree
+import dogflow.stages.hdbscan_boruvka as hb
 import dogflow.stages.lidar_clustering as lc
 from dogflow.config import LidarClusteringConfig
-from dogflow.stages.hdbscan_tree import labels_from_linkage, single_linkage
+from dogflow.stages.hdbscan_boruvka import package_single_linkage
+from dogflow.stages.hdbscan_tree import labels_from_linkage
 
 
 def _package(x: np.ndarray, mcs: int, ms: int | None, eps: float) -> np.ndarray:
@@ -24,7 +25,8 @@ def _package(x: np.ndarray, mcs: int, ms: int | None, eps: float) -> np.ndarray:
 
 
 def _compiled(x: np.ndarray, mcs: int, ms: int | None, eps: float) -> np.ndarray:
-    linkage = single_linkage(np.ascontiguousarray(x, np.float64), ms if ms is not None else mcs)
+    # the package's own (approximate) tree: the extraction alone is under test
+    linkage = package_single_linkage(np.ascontiguousarray(x, np.float64), ms if ms is not None else mcs, True)
     assert linkage is not None  # the installed hdbscan has the routine
     return labels_from_linkage(linkage, mcs, eps)
 
@@ -104,10 +106,12 @@ def test_cluster_lidar_compiled_equals_package_extraction(scope, monkeypatch):
         assert (fast >= 0).any()
 
 
-def test_without_the_private_routine_the_package_fit_is_used(monkeypatch):
-    """An `hdbscan` lacking the spanning-tree routine: the stage falls back to the public fit."""
+def test_without_the_private_routine_the_reference_tree_takes_the_package_fit(monkeypatch):
+    """The reference tree (USE_COMPILED off) on an `hdbscan` lacking the spanning-tree routine (the
+    package's tree None, as `package_single_linkage` gives then): the stage falls back to the public fit."""
     monkeypatch.setattr(lc, "_MEMO", type(lc._MEMO)())
-    monkeypatch.setattr(lc, "single_linkage", lambda *a: None)
+    monkeypatch.setattr(hb, "USE_COMPILED", False)
+    monkeypatch.setattr(hb, "package_single_linkage", lambda *a: None)
     called = []
     monkeypatch.setattr(lc, "labels_from_linkage", lambda *a: called.append(1))
     rng = np.random.default_rng(2)
@@ -117,13 +121,6 @@ def test_without_the_private_routine_the_package_fit_is_used(monkeypatch):
     labels = lc.cluster_lidar(pts, np.zeros(len(pts)), every, every, cfg)
     np.testing.assert_array_equal(labels, _package(pts, 5, None, cfg.cluster_selection_epsilon_m))
     assert not called
-
-
-def test_single_linkage_is_none_without_the_routine(monkeypatch):
-    import hdbscan.hdbscan_ as private
-
-    monkeypatch.delattr(private, "_hdbscan_boruvka_kdtree")
-    assert tree.single_linkage(np.zeros((10, 3)), 5) is None
 
 
 def test_non_finite_features_take_the_package_fit(monkeypatch):

@@ -8,7 +8,13 @@ import hdbscan
 import numpy as np
 import pytest
 
-from dogflow.stages.hdbscan_tree import labels_from_linkage, single_linkage
+from dogflow.stages.hdbscan_boruvka import package_single_linkage
+from dogflow.stages.hdbscan_tree import labels_from_linkage
+
+
+def single_linkage(x: np.ndarray, ms: int) -> np.ndarray | None:
+    """The package's approximate tree through the module's helper (what the stage's reference reads)."""
+    return package_single_linkage(x, ms, approximate=True)
 
 
 def _fit(x: np.ndarray, mcs: int, ms: int | None, eps: float) -> hdbscan.HDBSCAN:

@@ -1,9 +1,10 @@
-"""The compiled exact spanning tree (`lidar.spanning_tree = "exact"`) is the `hdbscan` package's exact-MST
-mode bit for bit: its single-linkage tree (`_hdbscan_boruvka_kdtree(..., approx_min_span_tree=False)`, the
-independent expectation) and its labels (`HDBSCAN(approx_min_span_tree=False).fit_predict`), on random
-blobs, rounded and duplicated points (ties everywhere), lattices, 4-D features, min_samples unset and set,
-ε = 0 and > 0; its total weight is that of a minimum spanning tree of the dense mutual-reachability graph
-(scipy); its neighbour search is a brute-force sort."""
+"""The compiled spanning tree (`lidar.spanning_tree`, "exact" or "approximate") is the `hdbscan` package's
+tree in either mode bit for bit: its single-linkage tree (`_hdbscan_boruvka_kdtree(...,
+approx_min_span_tree=...)`, the independent expectation, through `package_single_linkage`) and its labels
+(`HDBSCAN(approx_min_span_tree=...).fit_predict`), on random blobs, rounded and duplicated points (ties
+everywhere), lattices, 4-D features, min_samples unset and set, ε = 0 and > 0, and on input where the two
+modes give different trees (so the mode is not ignored); the exact tree's total weight is that of a minimum
+spanning tree of the dense mutual-reachability graph (scipy); its neighbour search is a brute-force sort."""
 
 from __future__ import annotations
 
@@ -12,41 +13,31 @@ from dataclasses import replace
 import hdbscan
 import numpy as np
 import pytest
-from hdbscan.hdbscan_ import _hdbscan_boruvka_kdtree
 from scipy.sparse.csgraph import minimum_spanning_tree
 from scipy.spatial.distance import cdist
 from sklearn.neighbors import KDTree
 
-import dogflow.stages.hdbscan_exact as he
+import dogflow.stages.hdbscan_boruvka as hb
 import dogflow.stages.lidar_clustering as lc
 from dogflow.config import LidarClusteringConfig
-from dogflow.stages.hdbscan_exact import exact_single_linkage
+from dogflow.stages.hdbscan_boruvka import compiled_single_linkage, package_single_linkage
 from dogflow.stages.hdbscan_tree import labels_from_linkage
 
-
-def _package_linkage(x: np.ndarray, min_samples: int) -> np.ndarray:
-    linkage, _ = _hdbscan_boruvka_kdtree(
-        x,
-        min_samples=min(min_samples, len(x) - 1),
-        alpha=1.0,
-        metric="euclidean",
-        p=None,
-        leaf_size=40,
-        approx_min_span_tree=False,
-        gen_min_span_tree=False,
-        core_dist_n_jobs=1,
-    )
-    return linkage
+MODES = [False, True]  # approximate
 
 
-def _package_labels(x: np.ndarray, mcs: int, ms: int | None, eps: float) -> np.ndarray:
+def _package_labels(x: np.ndarray, mcs: int, ms: int | None, eps: float, approximate: bool) -> np.ndarray:
     return hdbscan.HDBSCAN(
         min_cluster_size=mcs,
         min_samples=ms,
         cluster_selection_epsilon=eps,
-        approx_min_span_tree=False,
+        approx_min_span_tree=approximate,
         core_dist_n_jobs=1,
     ).fit_predict(x)
+
+
+def _tree(approximate: bool) -> str:
+    return "approximate" if approximate else "exact"
 
 
 def _blobs(rng: np.random.Generator, n: int, k: int, dim: int = 3) -> np.ndarray:
@@ -68,17 +59,33 @@ def _inputs(rng: np.random.Generator) -> list[np.ndarray]:
     return [*blobs, rounded, duplicated, _lattice(), _blobs(rng, 700, 5, dim=4)]
 
 
+@pytest.mark.parametrize("approximate", MODES)
 @pytest.mark.parametrize("ms", [1, 2, 5, 9])
-def test_linkage_is_the_packages_exact_linkage_bit_for_bit(ms):
+def test_linkage_is_the_packages_linkage_bit_for_bit(ms, approximate):
     rng = np.random.default_rng(ms)
     for x in _inputs(rng):
-        np.testing.assert_array_equal(exact_single_linkage(x, ms), _package_linkage(x, ms))
+        expected = package_single_linkage(x, ms, approximate)
+        np.testing.assert_array_equal(compiled_single_linkage(x, ms, approximate), expected)
 
 
+def test_the_two_modes_differ_and_each_is_the_packages():
+    """Blobs where the package's approximate tree is not its exact one (the bounds kept between rounds
+    prune lighter edges): each mode of the compiled tree is the package's tree of that mode."""
+    rng = np.random.default_rng(21)
+    differ = 0
+    for x in (_blobs(rng, 2000, 6), np.random.default_rng(34).normal(0.0, 3.0, (300, 3))):
+        exact, approx = (package_single_linkage(x, 9, a) for a in MODES)
+        differ += not np.array_equal(exact, approx)
+        np.testing.assert_array_equal(compiled_single_linkage(x, 9, False), exact)
+        np.testing.assert_array_equal(compiled_single_linkage(x, 9, True), approx)
+    assert differ == 2
+
+
+@pytest.mark.parametrize("approximate", MODES)
 @pytest.mark.parametrize("eps", [0.0, 0.9])
 @pytest.mark.parametrize("ms", [None, 3])
-def test_stage_labels_are_the_packages_exact_mode_labels(eps, ms, monkeypatch):
-    """cluster_lidar with spanning_tree "exact", compiled extraction and the reference (package) fit."""
+def test_stage_labels_are_the_packages_labels(eps, ms, approximate, monkeypatch):
+    """cluster_lidar with either spanning tree, compiled extraction and the reference (package) fit."""
     monkeypatch.setattr(lc, "_MEMO", type(lc._MEMO)())
     rng = np.random.default_rng(17 + (ms or 0))
     for x in _inputs(rng):
@@ -86,10 +93,10 @@ def test_stage_labels_are_the_packages_exact_mode_labels(eps, ms, monkeypatch):
         cfg = LidarClusteringConfig(
             min_samples=ms,
             cluster_selection_epsilon_m=eps,
-            spanning_tree="exact",
+            spanning_tree=_tree(approximate),
             use_intensity_feature=False,
         )
-        expected = _package_labels(x[:, :3], 5, ms, eps)
+        expected = _package_labels(x[:, :3], 5, ms, eps, approximate)
         compiled = lc.cluster_lidar(x[:, :3], np.zeros(len(x)), every, every, cfg)
         reference = lc.cluster_lidar(
             x[:, :3], np.zeros(len(x)), every, every, replace(cfg, extraction="package")
@@ -107,14 +114,31 @@ def test_approximate_and_exact_are_told_apart_by_the_memo(monkeypatch):
     cfg = LidarClusteringConfig(cluster_selection_epsilon_m=0.0, spanning_tree="approximate")
     approx = lc.cluster_lidar(x, np.zeros(len(x)), every, every, cfg)
     exact = lc.cluster_lidar(x, np.zeros(len(x)), every, every, replace(cfg, spanning_tree="exact"))
-    np.testing.assert_array_equal(approx, _package_labels_approx(x))
-    np.testing.assert_array_equal(exact, _package_labels(x, 5, None, 0.0))
+    np.testing.assert_array_equal(approx, _package_labels(x, 5, None, 0.0, True))
+    np.testing.assert_array_equal(exact, _package_labels(x, 5, None, 0.0, False))
+    assert not np.array_equal(approx, exact)
 
 
-def _package_labels_approx(x: np.ndarray) -> np.ndarray:
-    return hdbscan.HDBSCAN(min_cluster_size=5, cluster_selection_epsilon=0.0, core_dist_n_jobs=1).fit_predict(
-        x
-    )
+def test_the_reference_flag_takes_the_packages_routine(monkeypatch):
+    """USE_COMPILED off: `single_linkage` is the package's routine (None where it is missing, and the
+    stage then runs the package's fit); on: the compiled tree, which needs no private routine."""
+    import hdbscan.hdbscan_ as private
+
+    x = _blobs(np.random.default_rng(6), 500, 4)
+    for approximate in MODES:
+        monkeypatch.setattr(hb, "USE_COMPILED", False)
+        np.testing.assert_array_equal(
+            hb.single_linkage(x, 5, approximate), package_single_linkage(x, 5, approximate)
+        )
+        monkeypatch.setattr(hb, "USE_COMPILED", True)
+        np.testing.assert_array_equal(
+            hb.single_linkage(x, 5, approximate), package_single_linkage(x, 5, approximate)
+        )
+    expected = package_single_linkage(x, 5, True)
+    monkeypatch.delattr(private, "_hdbscan_boruvka_kdtree")
+    np.testing.assert_array_equal(hb.single_linkage(x, 5, True), expected)
+    monkeypatch.setattr(hb, "USE_COMPILED", False)
+    assert hb.single_linkage(x, 5, True) is None
 
 
 def test_tree_weight_is_the_dense_minimum_spanning_trees():
@@ -129,7 +153,7 @@ def test_tree_weight_is_the_dense_minimum_spanning_trees():
         mr = np.maximum(d, np.maximum(core[:, None], core[None, :]))
         np.fill_diagonal(mr, 0.0)  # continuous data: no zero off-diagonal weight for scipy to drop
         dense = np.sort(minimum_spanning_tree(mr).data)
-        linkage = exact_single_linkage(x, ms)
+        linkage = compiled_single_linkage(x, ms, False)
         np.testing.assert_allclose(np.sort(linkage[:, 2]), dense, rtol=1e-12)
         assert linkage[-1, 3] == len(x)  # the last merge holds every point
 
@@ -147,38 +171,41 @@ def test_neighbours_are_the_brute_force_k_nearest():
             np.asarray(node_data["radius"], np.float64),
             np.ascontiguousarray(node_bounds),
         )
-        idx, rdist = he._knn(np.ascontiguousarray(x), *arrays, 7)
+        idx, rdist = hb._knn(np.ascontiguousarray(x), *arrays, 7)
         full = ((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)
         order = np.lexsort((np.broadcast_to(np.arange(len(x)), full.shape), full), axis=1)[:, :7]
         np.testing.assert_array_equal(idx, order)
         np.testing.assert_array_equal(rdist, np.take_along_axis(full, order, axis=1))
 
 
-def test_equal_distances_take_the_packages_neighbour_order(monkeypatch):
+@pytest.mark.parametrize("approximate", MODES)
+def test_equal_distances_take_the_packages_neighbour_order(monkeypatch, approximate):
     """Continuous data takes the compiled neighbour search; a lattice (equal distances that could order the
     first Boruvka round) takes the package's query, and both give the package's tree."""
     calls: list[bool] = []
-    original = he._order_matters
+    original = hb._order_matters
 
     def recorded(idx: np.ndarray, rdist: np.ndarray, k: int) -> bool:
         calls.append(original(idx, rdist, k))
         return calls[-1]
 
-    monkeypatch.setattr(he, "_order_matters", recorded)
+    monkeypatch.setattr(hb, "_order_matters", recorded)
     rng = np.random.default_rng(9)
     for x in (_blobs(rng, 800, 4), _lattice()):
-        np.testing.assert_array_equal(exact_single_linkage(x, 5), _package_linkage(x, 5))
+        expected = package_single_linkage(x, 5, approximate)
+        np.testing.assert_array_equal(compiled_single_linkage(x, 5, approximate), expected)
     assert calls == [False, True]
 
 
-def test_anchored_scope_with_the_exact_tree_equals_the_package_fit(monkeypatch):
+@pytest.mark.parametrize("approximate", MODES)
+def test_anchored_scope_equals_the_package_fit(monkeypatch, approximate):
     """Scope "relevant" adds a far anchor line (equal spacings: the package's neighbour query decides)."""
     monkeypatch.setattr(lc, "_MEMO", type(lc._MEMO)())
     rng = np.random.default_rng(5)
     pts = _blobs(rng, 1500, 12)
     cluster_input = rng.uniform(size=len(pts)) < 0.9
     seed = cluster_input & (rng.uniform(size=len(pts)) < 0.02)
-    cfg = LidarClusteringConfig(scope="relevant", spanning_tree="exact")
+    cfg = LidarClusteringConfig(scope="relevant", spanning_tree=_tree(approximate))
     fast = lc.cluster_lidar(pts, np.zeros(len(pts)), cluster_input, seed, cfg)
     ref = lc.cluster_lidar(pts, np.zeros(len(pts)), cluster_input, seed, replace(cfg, extraction="package"))
     np.testing.assert_array_equal(fast, ref)
@@ -186,8 +213,9 @@ def test_anchored_scope_with_the_exact_tree_equals_the_package_fit(monkeypatch):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("approximate", MODES)
 @pytest.mark.parametrize("name", ["paper", "released"])
-def test_benchmark_pairs_clustering_input_gives_the_packages_exact_labels(name):
+def test_benchmark_pairs_clustering_input_gives_the_packages_labels(name, approximate):
     """The benchmark's pair (benchmarks/bench_dogflow.py: ~68k clustering-input points, 3-D and 4-D)."""
     from dogflow_synth import highway, make_pair
 
@@ -198,11 +226,10 @@ def test_benchmark_pairs_clustering_input_gives_the_packages_exact_labels(name):
     cfg = preset(name)
     est = estimate_flow(pair, cfg)
     idx = np.flatnonzero(est.cluster_input)
-    x = pair.current.lidar.points_m[idx]
-    if cfg.lidar.use_intensity_feature:
-        x = np.column_stack([x, pair.current.lidar.intensity[idx].astype(np.float64)])
-    x = np.ascontiguousarray(x, np.float64)
-    linkage = exact_single_linkage(x, 5)
-    np.testing.assert_array_equal(linkage, _package_linkage(x, 5))
+    lidar = pair.current.lidar
+    x = lc.clustering_features(lidar.points_m, lidar.intensity, idx, cfg.lidar.use_intensity_feature)
+    linkage = compiled_single_linkage(x, 5, approximate)
+    np.testing.assert_array_equal(linkage, package_single_linkage(x, 5, approximate))
     eps = cfg.lidar.cluster_selection_epsilon_m
-    np.testing.assert_array_equal(labels_from_linkage(linkage, 5, eps), _package_labels(x, 5, None, eps))
+    expected = _package_labels(x, 5, None, eps, approximate)
+    np.testing.assert_array_equal(labels_from_linkage(linkage, 5, eps), expected)

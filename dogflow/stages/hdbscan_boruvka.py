@@ -1,14 +1,16 @@
-"""HDBSCAN's exact minimum spanning tree of the mutual-reachability graph, compiled (numba).
+"""HDBSCAN's spanning tree of the mutual-reachability graph, exact or approximate, compiled (numba).
 
 The definition (Campello et al. 2013; McInnes & Healy 2017, euclidean, alpha = 1): the core distance of a
 point is the distance to its min_samples-th nearest neighbour counting the point itself; the mutual
 reachability of p and q is max(core_p, core_q, |p - q|); HDBSCAN's hierarchy is the single-linkage tree of
-the minimum spanning tree of that complete graph. The `hdbscan` package computes it exactly with
-`approx_min_span_tree=False` (a dual-tree Boruvka on a KD-tree); the weights of every minimum spanning
-tree are the same, but mutual reachability ties are everywhere (all edges from p to its core neighbours
-weigh core_p) and the labels depend on which of the tied edges the tree holds, on their orientation and
-on their order. So the tie-break here is the package's own, reproduced step by step, and the labels are
-the package's exact-mode labels bit for bit (tests/dogflow/test_hdbscan_exact.py):
+the minimum spanning tree of that complete graph. The `hdbscan` package builds it with a dual-tree Boruvka
+on a KD-tree, exactly with `approx_min_span_tree=False` and approximately with its default `True`. The
+weights of every minimum spanning tree are the same, but mutual reachability ties are everywhere (all
+edges from p to its core neighbours weigh core_p) and the labels depend on which of the tied edges the
+tree holds, on their orientation and on their order. So the tie-break here is the package's own,
+reproduced step by step, and the single-linkage trees are the package's in either mode bit for bit
+(tests/dogflow/test_hdbscan_boruvka.py); `package_single_linkage` is the package's own routine, the
+reference (`USE_COMPILED = False` takes it):
 
 1. core distances: the k + 1 nearest neighbours (k = min_samples, the point itself included) by a compiled
    search of the same KD-tree as step 3, squared distances summed dimension by dimension as the package
@@ -23,7 +25,10 @@ the package's exact-mode labels bit for bit (tests/dogflow/test_hdbscan_exact.py
    when the box distance is not below the query node's bound or both nodes lie in one component; each
    component keeps the first strictly lighter edge found (point of the query side first); bounds as the
    package computes them; after each round the edges are added in the order of the component roots, by a
-   union-find with union by rank and path halving, as the package's;
+   union-find with union by rank and path halving, as the package's. The one difference of the two modes
+   (the package's `update_components`): the exact tree resets the node bounds after every round; the
+   approximate one keeps them while a round joins components (a bound left from an earlier round may then
+   prune a component's lightest edge) and resets them only after a round that joined none;
 4. the n - 1 edges sorted by weight with numpy's default argsort (the package's call: equal weights keep
    the order that sort gives), then merged into the single-linkage tree (left = the component of the
    edge's first point).
@@ -43,22 +48,56 @@ import numba
 import numpy as np
 
 Array = np.ndarray
-_KNN_LEAF_SIZE = 40  # the package's KD-tree leaf size for the core distances (HDBSCAN(leaf_size=40))
-_BORUVKA_LEAF_SIZE = _KNN_LEAF_SIZE // 3  # the package builds its Boruvka tree with leaf_size // 3
+USE_COMPILED = True  # False: the package's own routine (`package_single_linkage`), the reference
+KNN_LEAF_SIZE = 40  # the package's KD-tree leaf size for the core distances (HDBSCAN(leaf_size=40))
+_BORUVKA_LEAF_SIZE = KNN_LEAF_SIZE // 3  # the package builds its Boruvka tree with leaf_size // 3
 _DBL_MAX = np.finfo(np.float64).max
 # a KD-tree as arrays: idx_array, idx_start, idx_end, is_leaf, radius (per node), bounds (2, nodes, d)
 Arrays = tuple[Array, Array, Array, Array, Array, Array]
 
 
-def exact_single_linkage(features: Array, min_samples: int) -> Array:
-    """(n - 1, 4) float64 single-linkage tree [left, right, distance, size] of the exact minimum spanning
-    tree of the mutual-reachability graph of features (n, d) float64 (finite, n >= 2), as
-    `hdbscan.HDBSCAN(min_samples=..., approx_min_span_tree=False)` builds it for euclidean data."""
+def single_linkage(features: Array, min_samples: int, approximate: bool) -> Array | None:
+    """(n - 1, 4) float64 single-linkage tree [left, right, distance, size] of the mutual-reachability
+    graph of features (n, d) float64 (finite, n >= 2), as `hdbscan.HDBSCAN(min_samples=...,
+    approx_min_span_tree=approximate)` builds it for euclidean data: compiled, or with `USE_COMPILED` off
+    the package's routine (None where this `hdbscan` version lacks it)."""
+    if USE_COMPILED:
+        return compiled_single_linkage(features, min_samples, approximate)
+    return package_single_linkage(features, min_samples, approximate)
+
+
+def package_min_samples(n: int, min_samples: int) -> int:
+    """The neighbour count the package uses on n points: min_samples clamped to 1..n - 1."""
+    return max(min(n - 1, min_samples), 1)
+
+
+def package_single_linkage(features: Array, min_samples: int, approximate: bool) -> Array | None:
+    """The `hdbscan` package's own single-linkage tree (its private `_hdbscan_boruvka_kdtree`, called with
+    the arguments `HDBSCAN(...).fit` passes, one core-distance job); None where this version lacks it."""
+    try:
+        from hdbscan.hdbscan_ import _hdbscan_boruvka_kdtree
+    except ImportError:
+        return None
+    linkage, _ = _hdbscan_boruvka_kdtree(
+        features,
+        min_samples=package_min_samples(len(features), min_samples),
+        alpha=1.0,
+        metric="euclidean",
+        p=None,
+        leaf_size=KNN_LEAF_SIZE,
+        approx_min_span_tree=approximate,
+        gen_min_span_tree=False,
+        core_dist_n_jobs=1,
+    )
+    return np.ascontiguousarray(linkage, np.float64)
+
+
+def compiled_single_linkage(features: Array, min_samples: int, approximate: bool) -> Array:
+    """The package's single-linkage tree (see `single_linkage`), compiled."""
     from sklearn.neighbors import KDTree
 
     x = np.ascontiguousarray(features, np.float64)
-    n = len(x)
-    k = max(min(n - 1, min_samples), 1)  # the package clamps min_samples the same way
+    k = package_min_samples(len(x), min_samples)
     tree = KDTree(x, metric="euclidean", leaf_size=_BORUVKA_LEAF_SIZE)
     _, idx_array, node_data, node_bounds = tree.get_arrays()
     arrays = (
@@ -71,7 +110,7 @@ def exact_single_linkage(features: Array, min_samples: int) -> Array:
     )
     knn_idx, core = _core_distances(x, k, arrays)
     # squared core distances, as the package compares them; power 2.0 at run time (see _box_rdist)
-    edges = _boruvka(x, knn_idx, core * core, *arrays, 2.0)
+    edges = _boruvka(x, knn_idx, core * core, *arrays, 2.0, bool(approximate))
     edges = edges[np.argsort(edges[:, 2])]  # the package's (unstable) sort: same array, same order
     return _label(edges)
 
@@ -84,7 +123,7 @@ def _core_distances(x: Array, k: int, tree: Arrays) -> tuple[Array, Array]:
     if _order_matters(idx, rdist, k):
         from sklearn.neighbors import KDTree
 
-        dist, kidx = KDTree(x, metric="euclidean", leaf_size=_KNN_LEAF_SIZE).query(
+        dist, kidx = KDTree(x, metric="euclidean", leaf_size=KNN_LEAF_SIZE).query(
             x, k=k + 1, dualtree=True, breadth_first=True
         )
         return np.ascontiguousarray(kidx, np.int64), np.ascontiguousarray(dist[:, k], np.float64)
@@ -286,9 +325,10 @@ def _boruvka(
     radius: Array,
     bounds: Array,
     power: float,
+    approximate: bool,
 ) -> Array:
     """(n - 1, 3) edges [point, neighbour, mutual-reachability distance] in the order the package's
-    exact dual-tree Boruvka adds them."""
+    dual-tree Boruvka adds them, exact or `approximate` (node bounds kept while rounds join components)."""
     n = x.shape[0]
     n_nodes = len(idx_start)
     parent = np.arange(n)
@@ -358,8 +398,10 @@ def _boruvka(
                     comp_node[nd] = cur
             elif comp_node[2 * nd + 1] == comp_node[2 * nd + 2]:
                 comp_node[nd] = comp_node[2 * nd + 1]
+        n_before = len(components)
         components = np.flatnonzero(is_component)
-        node_bound[:] = _DBL_MAX
+        if not approximate or len(components) == n_before:
+            node_bound[:] = _DBL_MAX
         # dual-tree traversal from (root, root), depth first as the package's recursion
         stack[0, 0] = 0
         stack[0, 1] = 0
