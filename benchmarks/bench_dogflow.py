@@ -2,19 +2,18 @@
 
 Reference path = the same config with `as_reference()`: lsq_linear on every radar cluster, the `hdbscan`
 package's own fit on every clustering-input point, brute-force nearest neighbours everywhere (the fast path
-builds the spanning tree of `lidar.spanning_tree`, the package's approximate or the compiled exact
-one, and extracts the clusters with a compiled kernel). Both run on the same
-synthetic frame pair (~150k lidar points, ~3k radar points) in the same process, the HDBSCAN memo emptied
-before every run, the current scan's ground handed over as a sequence runner does (one ground
-segmentation per pair: the next scan's). The script prints per stage the best wall time of the repeats,
-their ratio and whether every array that stage produces is bit-identical; the stages other than HDBSCAN
-together; the whole pair against the `hdbscan` package's own fit on that pair's clustering input in the
-preset's tree mode, its approximate spanning tree alone (what an `approximate` pipeline keeps: its
-floor) and whether its labels are the pipeline's; `lidar.spanning_tree`: the compiled exact tree
-against the package's exact and approximate trees and the whole pair with either tree (alternated),
-and whether the exact labels are the package's exact-mode labels; a rerun that finds the labels
-memoised; whether every array of the two outputs is bit-identical (and any difference). It never asserts
-a time. On a shared machine take the ratios, not the absolute times.
+builds the spanning tree of `lidar.spanning_tree`, exact or approximate, compiled, and extracts the
+clusters with a compiled kernel). Both run on the same synthetic frame pair (~150k lidar points, ~3k radar
+points) in the same process, the HDBSCAN memo emptied before every run, the current scan's ground handed
+over as a sequence runner does (one ground segmentation per pair: the next scan's). The script prints per
+stage the best wall time of the repeats, their ratio and whether every array that stage produces is
+bit-identical; the stages other than HDBSCAN together; then on that pair's clustering input, for either
+spanning tree, each timed once per repeat and alternated: the `hdbscan` package's own fit (in the preset's
+mode: the floor), its tree alone against the compiled tree, the whole pair with the package's tree
+(`hdbscan_boruvka.USE_COMPILED` off) against the pair with the compiled tree, whether those outputs are
+bit-identical and the labels the package fit's; a rerun that finds the labels memoised; whether every array
+of the two outputs is bit-identical (and any difference). It never asserts a time. On a shared machine take
+the ratios, not the absolute times.
 
     .venv/bin/python benchmarks/bench_dogflow.py [--repeat 3] [--ref-repeat 1] [--presets paper,released]
 """
@@ -23,10 +22,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -35,14 +37,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's 
 
 from dogflow_synth import highway, make_pair
 
+import dogflow.stages.hdbscan_boruvka as hdbscan_boruvka
 import dogflow.stages.lidar_clustering as lidar_clustering
 from dogflow.config import DoGFlowConfig, preset
 from dogflow.pipeline import FlowEstimate, StageTimer, estimate_flow
 from dogflow.stages.ground import remove_ground
-from dogflow.stages.hdbscan_exact import exact_single_linkage
-from dogflow.stages.hdbscan_tree import single_linkage
+from dogflow.stages.hdbscan_boruvka import compiled_single_linkage, package_single_linkage
+from dogflow.stages.lidar_clustering import clustering_features
 
 HDBSCAN = "8 HDBSCAN"
+Tree = Literal["approximate", "exact"]  # lidar.spanning_tree
 
 
 def _stage_outputs(est: FlowEstimate) -> dict[str, tuple[np.ndarray, ...]]:
@@ -90,99 +94,84 @@ def _differing_arrays(a: FlowEstimate, b: FlowEstimate) -> list[str]:
     return [k for k in xa if not np.array_equal(xa[k], xb[k], equal_nan=xa[k].dtype.kind == "f")]
 
 
-def _hdbscan_floor(pair, cfg: DoGFlowConfig, est: FlowEstimate, repeat: int) -> tuple[float, float, bool]:
-    """On this pair's clustering input: best seconds of `repeat` runs of the `hdbscan` package's fit alone
-    with the preset's spanning tree (`lidar.spanning_tree`: the package's exact or approximate mode), of
-    its approximate spanning + single-linkage tree alone (the part an `approximate` pipeline keeps), and
-    whether the package's labels are the pipeline's bit for bit."""
+def _hdbscan_rows(pair, cfg: DoGFlowConfig, fast: FlowEstimate, repeat: int, ground) -> None:
+    """On this pair's clustering input, for either spanning tree (`lidar.spanning_tree`), alternated, best
+    of `repeat`, each run once per repeat: the `hdbscan` package's whole fit (`fit_predict`; in the
+    preset's mode the floor of the pair), its spanning + single-linkage tree alone (the reference tree),
+    the compiled tree, and the whole pair with the package's tree (`hdbscan_boruvka.USE_COMPILED` off: the
+    pair before the compiled tree) and with the compiled one; whether the two pairs' outputs are
+    bit-identical and their labels the package fit's, and how many points the two trees label apart."""
     import hdbscan
 
-    idx = np.flatnonzero(est.cluster_input)
-    x = pair.current.lidar.points_m[idx]
-    if cfg.lidar.use_intensity_feature:
-        x = np.column_stack([x, pair.current.lidar.intensity[idx].astype(np.float64)])
-    x = np.ascontiguousarray(x, np.float64)
-    fit = tree = np.inf
-    labels = np.zeros(0)
-    for _ in range(repeat):
-        start = time.perf_counter()
-        labels = hdbscan.HDBSCAN(
+    idx = np.flatnonzero(fast.cluster_input)
+    lidar = pair.current.lidar
+    x = clustering_features(lidar.points_m, lidar.intensity, idx, cfg.lidar.use_intensity_feature)
+    ms = cfg.lidar.min_samples or cfg.lidar.min_cluster_size
+    modes: dict[Tree, bool] = {"approximate": True, "exact": False}
+    configs = {
+        m: dataclasses.replace(cfg, lidar=dataclasses.replace(cfg.lidar, spanning_tree=m)) for m in modes
+    }
+    labels: dict[Tree, np.ndarray] = {}
+    pairs: dict[tuple[Tree, bool], FlowEstimate] = {}
+
+    def fit(mode: Tree) -> None:
+        labels[mode] = hdbscan.HDBSCAN(
             min_cluster_size=cfg.lidar.min_cluster_size,
             min_samples=cfg.lidar.min_samples,
             cluster_selection_epsilon=cfg.lidar.cluster_selection_epsilon_m,
-            approx_min_span_tree=cfg.lidar.spanning_tree == "approximate",
+            approx_min_span_tree=modes[mode],
             core_dist_n_jobs=1,
         ).fit_predict(x)
-        fit = min(fit, time.perf_counter() - start)
-        start = time.perf_counter()
-        single_linkage(x, cfg.lidar.min_samples or cfg.lidar.min_cluster_size)
-        tree = min(tree, time.perf_counter() - start)
-    same = cfg.lidar.scope == "all" and np.array_equal(labels, est.cluster_label[idx])
-    return fit, tree, same
 
-
-def _spanning_trees(pair, cfg: DoGFlowConfig, repeat: int, ground) -> None:
-    """`lidar.spanning_tree`: on this pair's clustering input, the compiled exact tree, the package's exact
-    mode (`approx_min_span_tree=False`) and its approximate tree (the default), alternated, best of
-    `repeat`; then the whole pair with either tree, alternated; whether the exact pipeline's labels are the
-    package's exact-mode `fit_predict` labels bit for bit, and how many points the two trees label apart."""
-    import hdbscan
-    from hdbscan.hdbscan_ import _hdbscan_boruvka_kdtree
-
-    exact_cfg = dataclasses.replace(cfg, lidar=dataclasses.replace(cfg.lidar, spanning_tree="exact"))
-    approx_cfg = dataclasses.replace(cfg, lidar=dataclasses.replace(cfg.lidar, spanning_tree="approximate"))
-    est = estimate_flow(pair, exact_cfg, current_ground=ground)
-    idx = np.flatnonzero(est.cluster_input)
-    x = pair.current.lidar.points_m[idx]
-    if cfg.lidar.use_intensity_feature:
-        x = np.column_stack([x, pair.current.lidar.intensity[idx].astype(np.float64)])
-    x = np.ascontiguousarray(x, np.float64)
-    ms = cfg.lidar.min_samples or cfg.lidar.min_cluster_size
-
-    def package_tree(approx: bool) -> None:
-        _hdbscan_boruvka_kdtree(
-            x, min_samples=ms, alpha=1.0, metric="euclidean", p=None, leaf_size=40,
-            approx_min_span_tree=approx, gen_min_span_tree=False, core_dist_n_jobs=1,
-        )  # fmt: skip
-
-    def pipeline(c: DoGFlowConfig) -> None:
+    def pipeline(mode: Tree, compiled: bool) -> None:
         lidar_clustering._MEMO.clear()
-        estimate_flow(pair, c, current_ground=ground)
+        hdbscan_boruvka.USE_COMPILED = compiled
+        try:
+            pairs[mode, compiled] = estimate_flow(pair, configs[mode], current_ground=ground)
+        finally:
+            hdbscan_boruvka.USE_COMPILED = True
 
-    runs = {
-        "compiled exact tree": lambda: exact_single_linkage(x, ms),
-        "package exact tree": lambda: package_tree(False),
-        "package approximate tree": lambda: package_tree(True),
-        "pair, exact tree": lambda: pipeline(exact_cfg),
-        "pair, approximate tree": lambda: pipeline(approx_cfg),
-    }
+    runs: dict[tuple[Tree, str], Callable[[], object]] = {}
+    for mode, approximate in modes.items():
+        runs[mode, "fit"] = functools.partial(fit, mode)
+        runs[mode, "package tree"] = functools.partial(package_single_linkage, x, ms, approximate)
+        runs[mode, "compiled tree"] = functools.partial(compiled_single_linkage, x, ms, approximate)
+        runs[mode, "pair, package tree"] = functools.partial(pipeline, mode, False)
+        runs[mode, "pair, compiled tree"] = functools.partial(pipeline, mode, True)
     best = dict.fromkeys(runs, np.inf)
     for _ in range(repeat):
-        for name, run in runs.items():
+        for key, run in runs.items():
             start = time.perf_counter()
             run()
-            best[name] = min(best[name], time.perf_counter() - start)
-    package = hdbscan.HDBSCAN(
-        min_cluster_size=cfg.lidar.min_cluster_size,
-        min_samples=cfg.lidar.min_samples,
-        cluster_selection_epsilon=cfg.lidar.cluster_selection_epsilon_m,
-        approx_min_span_tree=False,
-        core_dist_n_jobs=1,
-    ).fit_predict(x)
-    same = cfg.lidar.scope == "all" and np.array_equal(package, est.cluster_label[idx])
-    lidar_clustering._MEMO.clear()
-    approx = estimate_flow(pair, approx_cfg, current_ground=ground)
-    apart = _points_apart(approx.cluster_label[idx], est.cluster_label[idx])
+            best[key] = min(best[key], time.perf_counter() - start)
     print(
-        f"spanning tree on this input (alternated, best of {repeat}, load {os.getloadavg()[0]:.1f}): "
-        + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in best.items())
+        f"HDBSCAN on this input ({len(idx)} points; alternated, best of {repeat}, load "
+        f"{os.getloadavg()[0]:.1f}; the preset's tree: {cfg.lidar.spanning_tree}), ms; tree ratio = package "
+        "tree / compiled; pair ratio = pair with the package's tree / with the compiled one"
     )
     print(
-        f"  compiled exact / package exact {best['compiled exact tree'] / best['package exact tree']:.2f}, "
-        f"/ package approximate {best['compiled exact tree'] / best['package approximate tree']:.2f}; "
-        f"exact-tree labels {'bit-identical to' if same else 'DIFFER from'} the package's exact mode; "
-        f"{apart} of {len(idx)} points in another cluster with the approximate tree; mean EPE on moving "
-        f"points approximate / exact {_moving_epe(pair, approx):.4f} / {_moving_epe(pair, est):.4f} m"
+        f"{'tree':<12}{'package fit':>12}{'package tree':>13}{'compiled':>9}{'ratio':>7}"
+        f"{'pair, package':>14}{'pair, compiled':>15}{'ratio':>7}{'pair / fit':>11}  outputs"
+    )
+    for mode in modes:
+        fit_s, tree_s, compiled_s = (best[mode, k] for k in ("fit", "package tree", "compiled tree"))
+        before, after = best[mode, "pair, package tree"], best[mode, "pair, compiled tree"]
+        same_pairs = not _differing_arrays(pairs[mode, False], pairs[mode, True])
+        same_fit = cfg.lidar.scope == "all" and np.array_equal(
+            labels[mode], pairs[mode, True].cluster_label[idx]
+        )
+        print(
+            f"{mode:<12}{fit_s * 1e3:>12.1f}{tree_s * 1e3:>13.1f}{compiled_s * 1e3:>9.1f}"
+            f"{tree_s / compiled_s:>7.2f}{before * 1e3:>14.1f}{after * 1e3:>15.1f}"
+            f"{before / after:>7.2f}{after / fit_s:>11.2f}  "
+            f"{'bit-identical' if same_pairs else 'DIFFER'} with either tree, labels "
+            f"{'bit-identical to' if same_fit else 'NOT compared with / DIFFER from'} the package fit's"
+        )
+    approx, exact = pairs["approximate", True], pairs["exact", True]
+    apart = _points_apart(approx.cluster_label[idx], exact.cluster_label[idx])
+    print(
+        f"  {apart} of {len(idx)} points in another cluster with the approximate tree; mean EPE on moving "
+        f"points approximate / exact {_moving_epe(pair, approx):.4f} / {_moving_epe(pair, exact):.4f} m"
     )
 
 
@@ -314,14 +303,7 @@ def main() -> None:
                 f"{'total':<22}{total_fast * 1e3:>10.1f}{total_ref * 1e3:>14.1f}"
                 f"{total_ref / total_fast:>8.1f}"
             )
-            floor, tree, labels_same = _hdbscan_floor(pair, cfg, fast, args.repeat)
-            print(
-                f"hdbscan package alone on this input, best of {args.repeat}: {floor * 1e3:.1f} ms "
-                f"(pair / package {total_fast / floor:.2f}; its {cfg.lidar.spanning_tree} tree), "
-                f"its approximate spanning + single-linkage tree alone {tree * 1e3:.1f} ms; its labels "
-                f"{'bit-identical to' if labels_same else 'NOT compared with / differ from'} the pipeline's"
-            )
-            _spanning_trees(pair, cfg, args.repeat, ground)
+            _hdbscan_rows(pair, cfg, fast, args.repeat, ground)
             print(
                 f"rerun with memoised labels {rerun * 1e3:.1f} ms, "
                 f"flow {'bit-identical' if same else 'DIFFERS'}"

@@ -9,6 +9,7 @@ spanning tree of the dense mutual-reachability graph (scipy); its neighbour sear
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Literal
 
 import hdbscan
 import numpy as np
@@ -36,7 +37,7 @@ def _package_labels(x: np.ndarray, mcs: int, ms: int | None, eps: float, approxi
     ).fit_predict(x)
 
 
-def _tree(approximate: bool) -> str:
+def _tree(approximate: bool) -> Literal["approximate", "exact"]:
     return "approximate" if approximate else "exact"
 
 
@@ -75,6 +76,7 @@ def test_the_two_modes_differ_and_each_is_the_packages():
     differ = 0
     for x in (_blobs(rng, 2000, 6), np.random.default_rng(34).normal(0.0, 3.0, (300, 3))):
         exact, approx = (package_single_linkage(x, 9, a) for a in MODES)
+        assert exact is not None and approx is not None
         differ += not np.array_equal(exact, approx)
         np.testing.assert_array_equal(compiled_single_linkage(x, 9, False), exact)
         np.testing.assert_array_equal(compiled_single_linkage(x, 9, True), approx)
