@@ -184,9 +184,9 @@ class LidarClusteringConfig:
     # reference) [ours]
     extraction: Literal["compiled", "package"] = bounded("compiled", choice("compiled", "package"))
     # HDBSCAN's minimum spanning tree of the mutual-reachability graph: "exact" (the tree of the definition
-    # [Campello et al. 2013], compiled, the package's approx_min_span_tree=False labels bit for bit,
-    # dogflow/stages/hdbscan_exact.py) or "approximate" (the package's default approx_min_span_tree=True,
-    # which the released code uses [released])
+    # [Campello et al. 2013], the package's approx_min_span_tree=False) or "approximate" (the package's
+    # default approx_min_span_tree=True, which the released code uses [released]); either compiled, the
+    # package's tree bit for bit (dogflow/stages/hdbscan_boruvka.py, its USE_COMPILED off: the package's)
     spanning_tree: Literal["approximate", "exact"] = bounded("exact", choice("approximate", "exact"))
     # groups = components of occupied voxels of this size, 26-connected: any two points closer than this
     # share a group; must exceed cluster_selection_epsilon_m [ours]
