@@ -54,6 +54,7 @@ from sim.raycast.kernels import (
     chunk_pairs,
     distinct_groups,
     instanced_rays,
+    mesh_rays,
     near_in_body_numpy,
     near_pairs,
     pack_open_rays,
@@ -62,6 +63,7 @@ from sim.raycast.kernels import (
     rays_meeting_boxes,
     refine_hits,
     take_hits,
+    take_mesh_hits,
     take_nearest_hits,
 )
 from sim.raycast.sweep import CruisingMotions, is_cruising
@@ -734,23 +736,26 @@ class SceneCaster:
             return
         changed = False  # whether an earlier mesh of this pass shortened some ray
         for row in np.flatnonzero(np.diff(near_offsets) > 0).tolist():
-            a, b = int(near_offsets[row]), int(near_offsets[row + 1])
-            pairs = near[a:b]
-            cand = rows[pairs]
-            o32, d32 = body_o[a:b], body_d[a:b]
             k = slots[row]
-            if changed:  # the sphere test against the nearest hit so far, as mesh by mesh
-                keep = np.flatnonzero(along[a:b] - self._radii[k] <= best[cand])
-                cand, o32, d32, pairs = cand[keep], o32[keep], d32[keep], pairs[keep]
-                if len(cand) == 0:
-                    continue
-            geom, prim, tt = self._actor_intersectors[k].first_hit(o32, d32, best[cand])
-            h = geom >= 0
-            if h.any():
-                hit = cand[h]
-                cast.obj[hit], cast.tri[hit], best[hit] = self._actors[k], prim[h], tt[h]
-                cast.pose_row[hit] = first_pose + group_offsets[row] + local[pairs[h]]
-                changed = True
+            # with changed: the sphere test against the nearest hit so far, as mesh by mesh
+            cand, pairs, o32, d32, tfar = mesh_rays(
+                rows,
+                near,
+                along,
+                near_offsets[row],
+                near_offsets[row + 1],
+                self._radii[k],
+                best,
+                body_o,
+                body_d,
+                changed,
+            )
+            if len(cand) == 0:
+                continue
+            geom, prim, tt = self._actor_intersectors[k].first_hit(o32, d32, tfar)
+            pose = first_pose + int(group_offsets[row])
+            args = (cast.obj, cast.tri, best, cast.pose_row)
+            changed |= take_mesh_hits(cand, pairs, geom, prim, tt, self._actors[k], pose, local, near, *args)
 
     def _slice_spheres(self, slots: list[int], cast: _FastCast) -> tuple[Array, Array]:
         """Bounding spheres of the meshes `slots` swept over each time slice of the cast and over its whole

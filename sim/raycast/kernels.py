@@ -560,6 +560,70 @@ def take_hits(
             obj[i], tri[i], best[i] = object_of_geometry[geom[k]], prim[k], t[k]
 
 
+@numba.njit(cache=True, nogil=True)
+def mesh_rays(
+    rows: Array,
+    near: Array,
+    along: Array,
+    a: int,
+    b: int,
+    radius: float,
+    best: Array,
+    body_o: Array,
+    body_d: Array,
+    cull: bool,
+) -> tuple[Array, Array, Array, Array, Array]:  # pragma: no cover - compiled; the caster's equality tests
+    """One mesh's rays of `near_pairs` (its pairs a..b) for its backend call: the rays cand (K,), the
+    pairs' indices into near (K,), float32 body-frame origins and directions (K, 3) and each ray's
+    nearest hit so far (K,); with cull, only the pairs whose sphere still starts before that hit (an
+    earlier mesh of the pass shortened some rays: along - radius <= best, as mesh by mesh)."""
+    m = b - a
+    cand = np.empty(m, np.int64)
+    pairs = np.empty(m, np.int64)
+    o32 = np.empty((m, 3), np.float32)
+    d32 = np.empty((m, 3), np.float32)
+    tfar = np.empty(m)
+    k = 0
+    for p in range(a, b):
+        i = rows[near[p]]
+        if cull and not (along[p] - radius <= best[i]):
+            continue
+        cand[k], pairs[k], tfar[k] = i, p, best[i]
+        for axis in range(3):
+            o32[k, axis], d32[k, axis] = body_o[p, axis], body_d[p, axis]
+        k += 1
+    return cand[:k], pairs[:k], o32[:k], d32[:k], tfar[:k]
+
+
+@numba.njit(cache=True, nogil=True)
+def take_mesh_hits(
+    cand: Array,
+    pairs: Array,
+    geom: Array,
+    prim: Array,
+    t: Array,
+    index: int,
+    first_pose: int,
+    local: Array,
+    near: Array,
+    obj: Array,
+    tri: Array,
+    best: Array,
+    pose_row: Array,
+) -> bool:  # pragma: no cover - compiled; the caster's equality tests cover it
+    """Write one mesh's backend hits on rays cand (K,) (`mesh_rays`: geometry geom (K,), -1: miss;
+    triangle prim, distance t) into the cast's obj (object `index`) / tri / best (N,) and pose_row (its
+    pose: first_pose + the pair's local index, local[near[pairs]]); returns whether any ray was hit."""
+    hit = False
+    for k in range(len(cand)):
+        if geom[k] >= 0:
+            i = cand[k]
+            obj[i], tri[i], best[i] = index, prim[k], t[k]
+            pose_row[i] = first_pose + local[near[pairs[k]]]
+            hit = True
+    return hit
+
+
 INSTANCE_PAD_M = 0.01  # an instanced ray's segment reaches this far past its sphere: >> float32 rounding
 
 
