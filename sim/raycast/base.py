@@ -66,6 +66,7 @@ from sim.raycast.kernels import (
     take_mesh_hits,
     take_nearest_hits,
 )
+from sim.raycast.memory import retain_freed_memory
 from sim.raycast.sweep import CruisingMotions, is_cruising
 from sim.scene import Scene
 
@@ -311,6 +312,7 @@ class SceneCaster:
     def __init__(self, scene: Scene, factory: IntersectorFactory, mode: str = "fast"):
         if mode not in MODES:
             raise InputError(f"ray-casting mode {mode!r} unknown; allowed: {', '.join(MODES)}")
+        retain_freed_memory()  # each cast's arrays reuse the pages of the last (sim.raycast.memory)
         self.scene, self.mode = scene, mode
         static = [i for i, o in enumerate(scene.objects) if o.is_static]
         self._static_index = np.array(static, dtype=np.int32)
@@ -754,8 +756,10 @@ class SceneCaster:
                 continue
             geom, prim, tt = self._actor_intersectors[k].first_hit(o32, d32, tfar)
             pose = first_pose + int(group_offsets[row])
-            args = (cast.obj, cast.tri, best, cast.pose_row)
-            changed |= take_mesh_hits(cand, pairs, geom, prim, tt, self._actors[k], pose, local, near, *args)
+            written = (cast.obj, cast.tri, best, cast.pose_row)
+            changed |= take_mesh_hits(
+                cand, pairs, geom, prim, tt, self._actors[k], pose, local, near, *written
+            )
 
     def _slice_spheres(self, slots: list[int], cast: _FastCast) -> tuple[Array, Array]:
         """Bounding spheres of the meshes `slots` swept over each time slice of the cast and over its whole

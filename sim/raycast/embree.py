@@ -21,10 +21,6 @@ MIN_RAYS_PER_THREAD = 20_000  # below this, a second thread costs more than it s
 _POOL = ThreadPoolExecutor(max_workers=THREADS)
 
 
-def _joined(arrays: list[Array]) -> Array:
-    return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
-
-
 class EmbreeIntersector:
     """One embree scene of several meshes; geometry ids are the meshes' order."""
 
@@ -42,14 +38,14 @@ class EmbreeIntersector:
         # embree reports hits up to tfar; allow for float32 rounding and let the float64 refinement decide
         far = far_limits(np.ascontiguousarray(tfar, dtype=np.float64))
         n = len(o)
-        if n < 2 * MIN_RAYS_PER_THREAD:  # one call, nothing to join
-            parts = [self._run(o, d, far)]
-        else:
-            cuts = np.linspace(0, n, THREADS + 1).astype(int)
-            futures = [_POOL.submit(self._run, o[a:b], d[a:b], far[a:b]) for a, b in itertools.pairwise(cuts)]
-            parts = [f.result() for f in futures]
-        geom, prim, t = (_joined([p[key] for p in parts]) for key in ("geomID", "primID", "tfar"))
-        return geom.astype(np.int32, copy=False), prim.astype(np.int32, copy=False), t.astype(np.float64)
+        if n < 2 * MIN_RAYS_PER_THREAD:  # one call, nothing to join (embree's ids are int32)
+            out = self._run(o, d, far)
+            return out["geomID"], out["primID"], out["tfar"].astype(np.float64)
+        cuts = np.linspace(0, n, THREADS + 1).astype(int)
+        futures = [_POOL.submit(self._run, o[a:b], d[a:b], far[a:b]) for a, b in itertools.pairwise(cuts)]
+        parts = [f.result() for f in futures]
+        geom, prim = (np.concatenate([p[key] for p in parts]) for key in ("geomID", "primID"))
+        return geom, prim, np.concatenate([p["tfar"] for p in parts], out=np.empty(n))  # float64, one pass
 
 
 class EmbreeCaster(SceneCaster):
