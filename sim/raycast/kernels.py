@@ -379,12 +379,62 @@ def ray_chunks(
     geo, slices = np.empty((chunks, CHUNK_GEOMETRY)), np.empty(chunks, np.int64)
     super_geo, super_slices = np.empty((supers, CHUNK_GEOMETRY)), np.empty(supers, np.int64)
     args = (o, d, order, group, open_, best, slice_of_group, n_slices)
+    for c in range(chunks):
+        slices[c] = _bound_rays(*args, c * CHUNK_RAYS, min(n, (c + 1) * CHUNK_RAYS), geo[c])
     for sc in range(supers):
-        j0 = sc * SUPER_CHUNKS * CHUNK_RAYS
-        super_slices[sc] = _bound_rays(*args, j0, min(n, j0 + SUPER_CHUNKS * CHUNK_RAYS), super_geo[sc])
-        for c in range(sc * SUPER_CHUNKS, min(chunks, (sc + 1) * SUPER_CHUNKS)):  # their rays are in cache
-            slices[c] = _bound_rays(*args, c * CHUNK_RAYS, min(n, (c + 1) * CHUNK_RAYS), geo[c])
+        c0, c1 = sc * SUPER_CHUNKS, min(chunks, (sc + 1) * SUPER_CHUNKS)
+        super_slices[sc] = _bound_chunks(geo, slices, c0, c1, n_slices, super_geo[sc])
     return geo, slices, super_geo, super_slices
+
+
+BOUND_ROUNDING = 1e-12  # float64 rounding of a super-chunk's band and back side derived from its chunks'
+
+
+@numba.njit(cache=True, nogil=True)
+def _bound_chunks(
+    geo: Array, slices: Array, c0: int, c1: int, n_slices: int, out: Array
+) -> int:  # pragma: no cover - compiled
+    """Write bounds of the rays of chunks c0..c1 (`_bound_rays`' geometry rows geo[c0:c1]) into out
+    (CHUNK_GEOMETRY,), from the chunks' bounds alone (no second pass over the rays); returns their slice.
+    The origin sphere holds the chunks' spheres; the axis is the sum of theirs; a direction d of chunk c
+    (axis h_c, its normal n_c, d . h_c in [back_c, 1], |d . n_c| <= band_c) has d . n = (d . h_c)(h_c . n)
+    + (d . n_c)(n_c . n) for the new normal n, so |d . n| <= |h_c . n| + band_c |n_c . n|, and d . h
+    likewise >= min(back_c a, a) - band_c |n_c . h| with a = h_c . h; d_z range, far and slice combine
+    exactly."""
+    lo0 = lo1 = lo2 = np.inf
+    hi0 = hi1 = hi2 = -np.inf
+    sx = sy = 0.0
+    z_lo, z_hi, far = np.inf, -np.inf, -np.inf
+    s0 = slices[c0]
+    banded = True
+    for c in range(c0, c1):
+        lo0, hi0 = min(lo0, geo[c, 0]), max(hi0, geo[c, 0])
+        lo1, hi1 = min(lo1, geo[c, 1]), max(hi1, geo[c, 1])
+        lo2, hi2 = min(lo2, geo[c, 2]), max(hi2, geo[c, 2])
+        sx += geo[c, 4]
+        sy += geo[c, 5]
+        banded &= geo[c, 6] <= 1.0
+        z_lo, z_hi, far = min(z_lo, geo[c, 8]), max(z_hi, geo[c, 9]), max(far, geo[c, 10])
+        if slices[c] != s0:
+            s0 = n_slices
+    m0, m1, m2 = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
+    h = np.hypot(sx, sy)
+    banded &= h > 1e-6 * (c1 - c0)
+    hx, hy = (sx / h, sy / h) if banded else (1.0, 0.0)
+    radius, band, back = 0.0, 0.0, 1.0
+    for c in range(c0, c1):
+        p0, p1, p2 = geo[c, 0] - m0, geo[c, 1] - m1, geo[c, 2] - m2
+        radius = max(radius, np.sqrt(p0 * p0 + p1 * p1 + p2 * p2) + geo[c, 3])
+        cx, cy, band_c = geo[c, 4], geo[c, 5], geo[c, 6]
+        a, b = cx * hx + cy * hy, cy * hx - cx * hy  # h_c . h, h_c . n (n = (-hy, hx))
+        band = max(band, abs(b) + band_c * abs(a))  # n_c . n = h_c . h
+        back = min(back, min(geo[c, 7] * a, a) - band_c * abs(b))  # |n_c . h| = |h_c . n|
+    if not banded:
+        band, back = 2.0, -1.0  # no horizontal axis: no band
+    out[0], out[1], out[2], out[3] = m0, m1, m2, radius * (1 + 1e-12)
+    out[4], out[5], out[6], out[7] = hx, hy, band + BOUND_ROUNDING, back - BOUND_ROUNDING
+    out[8], out[9], out[10] = z_lo, z_hi, far
+    return s0
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
