@@ -149,17 +149,12 @@ def sweep_rays(
 ) -> LidarRays:
     """All rays of one sweep of `lidar` in the world frame, each with its firing time; or only the rays
     `rows` (M,) int, indices into the full sweep's firing order (the same values as the full sweep's)."""
+    if rows is None:
+        return rig_sweeps((lidar,), ego, frame_time_s, timing)[0][0]
     cols = sweep_columns(lidar, ego, frame_time_s, timing)
-    d_ego = _d_ego(lidar)
-    pose, n_ch, n_col = cols.poses, cols.channels, len(cols.times_s)
-    if rows is not None:
-        column, channel = np.divmod(np.asarray(rows, dtype=np.int64), n_ch)
-        directions = pose.rotate_to_world(d_ego[column, channel], column)
-        return LidarRays(cols.origins_m[column], directions, cols.times_s[column], channel.astype(np.int16))
-    n = n_col * n_ch
-    out = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
-    expand_sweep(cols, d_ego.reshape(-1, 3), *out)
-    return LidarRays(*out, _channels(n_col, n_ch), cols)
+    column, channel = np.divmod(np.asarray(rows, dtype=np.int64), cols.channels)
+    directions = cols.poses.rotate_to_world(_d_ego(lidar)[column, channel], column)
+    return LidarRays(cols.origins_m[column], directions, cols.times_s[column], channel.astype(np.int16))
 
 
 def expand_sweep(
