@@ -53,6 +53,7 @@ from sim.raycast.kernels import (
     bounds3,
     chunk_pairs,
     distinct_groups,
+    expand_runs,
     instanced_rays,
     mesh_rays,
     near_in_body_numpy,
@@ -62,6 +63,7 @@ from sim.raycast.kernels import (
     ray_faults,
     rays_meeting_boxes,
     refine_hits,
+    run_starts,
     take_hits,
     take_mesh_hits,
     take_nearest_hits,
@@ -218,9 +220,9 @@ def time_groups_of_runs(t: Array) -> tuple[Array, Array]:
     O(N) plus a sort of the runs of equal times (the lidars of a frame: a few sorted sweeps in a row)."""
     if len(t) == 0:
         return t[:0], np.zeros(0, dtype=np.int64)
-    starts = np.flatnonzero(np.concatenate([[True], t[1:] != t[:-1]]))
+    starts = run_starts(t)
     times, run_group = np.unique(t[starts], return_inverse=True)
-    return times, np.repeat(run_group, np.diff(np.append(starts, len(t))))
+    return times, expand_runs(run_group, starts, len(t))
 
 
 def _distinct(g: Array) -> tuple[Array, Array]:

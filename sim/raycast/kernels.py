@@ -91,6 +91,28 @@ def distinct_groups(
     return local, flat[:m], group_offsets
 
 
+@numba.njit(cache=True, nogil=True)
+def run_starts(t: Array) -> Array:  # pragma: no cover - compiled; checked against np.unique in the tests
+    """Rows (R,) where a run of equal values of t (N,) starts (row 0 first; NaN never equals itself)."""
+    starts = np.empty(len(t), np.int64)
+    k = 0
+    for i in range(len(t)):
+        if i == 0 or t[i] != t[i - 1]:
+            starts[k] = i
+            k += 1
+    return starts[:k]
+
+
+@numba.njit(cache=True, nogil=True)
+def expand_runs(value: Array, starts: Array, n: int) -> Array:  # pragma: no cover - compiled; tested
+    """(n,) each row's run's value: value[r] (R,) on the rows starts[r] .. starts[r + 1] (`run_starts`)."""
+    out = np.empty(n, np.int64)
+    for r in range(len(starts)):
+        end = starts[r + 1] if r + 1 < len(starts) else n
+        out[starts[r] : end] = value[r]
+    return out
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _dot3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:  # pragma: no cover
     """a . b summed as numpy's einsum("ij,ij->i") sums three columns: (a0 b0 + a2 b2) + a1 b1."""

@@ -159,6 +159,19 @@ def test_single_pass_kernels_equal_numpy():
     assert ray_faults(o, bad_d)[1:] == (False, np.inf)
 
 
+def test_time_groups_of_runs_equal_numpy_unique():
+    """Runs of equal times, several ascending sweeps in a row (a frame's lidars), a value in several runs:
+    the distinct times and each ray's group are np.unique's."""
+    rng = np.random.default_rng(6)
+    columns = [np.sort(rng.choice(np.arange(0.0, 0.1, 1e-4), 300)) for _ in range(4)]
+    t = np.repeat(np.concatenate(columns), rng.integers(1, 40, 1200))
+    for times in (t, t[:1], t[:0]):
+        got_times, got_group = base.time_groups_of_runs(times)
+        want_times, want_group = np.unique(times, return_inverse=True)
+        np.testing.assert_array_equal(got_times, want_times)
+        np.testing.assert_array_equal(got_group, want_group)
+
+
 def rig_cast_equals_reference(scene, rig, config, k=1):
     """Every lidar of the rig in one cast (with its ego-frame rays, as the simulator casts them): the fast
     caster's RayHits equal the reference caster's, field by field, bit for bit."""
