@@ -19,7 +19,8 @@ after the frame.
 Configurations: the scenario's rig (six lidars of the TruckScenes-like rig), the same without the ego's
 own body (what casting against it costs), and its first lidar alone; then the scenario's static world and
 rig with 1 / 10 / 50 / 200 synthetic cars around the ego, whose slope gives the cost per actor per frame.
---mode picks the caster's mode (sim.raycast.base.MODES: "instanced" casts every actor in one Embree call).
+--mode picks the caster's mode (sim.raycast.base.MODES: "instanced" casts every actor in one Embree call);
+--malloc-defaults leaves malloc's thresholds alone (sim.raycast.memory: every frame faults its pages in).
 Prints tables; asserts nothing about time.
 """
 
@@ -45,7 +46,7 @@ from scenarios.build import build
 from scenarios.spec import load_scenario
 from sim import assets
 from sim.motion import RigidMotion
-from sim.raycast import base
+from sim.raycast import base, memory
 from sim.raycast.embree import THREADS, EmbreeCaster, EmbreeIntersector
 from sim.rig import Rig
 from sim.scene import Scene, SceneObject
@@ -211,7 +212,13 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--actors", default="1,10,50,200", help="comma-separated car counts ('' for none)")
     ap.add_argument("--mode", default="fast", choices=base.MODES, help="the caster's mode")
+    ap.add_argument(
+        "--malloc-defaults",
+        action="store_true",
+        help="leave malloc's thresholds (sim.raycast.memory) as they are",
+    )
     args = ap.parse_args()
+    memory.ENABLED = not args.malloc_defaults
     built = build(load_scenario(args.scenario))
     rig: Rig = built.rig
     configs: dict[str, tuple[Scene, Rig]] = {
@@ -229,6 +236,7 @@ def main() -> None:
     print(
         f"{args.scenario}, rig {rig.name}, caster mode {args.mode}, "
         f"{args.reps} paired repetitions per configuration"
+        + (", malloc's default thresholds" if args.malloc_defaults else "")
     )
     print_tables(results)
 
