@@ -12,11 +12,12 @@ A backend only supplies a `MeshIntersector`: first hits of rays against a fixed 
   own time, so the per-actor work is proportional to the rays that can hit it. The fast mode does this
   for every actor at once in compiled kernels (sim.raycast.kernels): consecutive rays in chunks of 64 (a
   lidar's one or two firing columns: a narrow vertical band of directions from nearby origins, bounded
-  once per cast), a chunk tested whole against the sphere swept over its ~6 ms time slice, then its rays
-  one by one; it evaluates each actor's pose once per distinct firing time of its candidates, and then
-  makes one backend call per actor; the reference mode does it actor by actor in numpy, the cone from
-  all origins tested on every ray (sim.raycast.culling). Each ray's hit does not depend on which other
-  rays are cast with it, so both give the same hits bit for bit;
+  once per cast; 16 chunks' bounds merged into a super-chunk's, tested first), a chunk tested whole
+  against the sphere swept over its ~6 ms time slice, then its rays one by one; it evaluates each
+  actor's pose once per distinct firing time of its candidates, and then makes one backend call per
+  actor, its rays gathered and its hits written in compiled passes; the reference mode does it actor
+  by actor in numpy, the cone from all origins tested on every ray (sim.raycast.culling). Each ray's
+  hit does not depend on which other rays are cast with it, so both give the same hits bit for bit;
 - the opt-in "instanced" mode casts every actor in one backend call instead: each actor's body-frame copy
   sits at its own offset in one scene, and each (ray, actor) pair becomes a ray in that body frame started
   where it enters the actor's sphere, shifted by the offset and stopped at the sphere's exit; the hits
