@@ -12,11 +12,12 @@ A backend only supplies a `MeshIntersector`: first hits of rays against a fixed 
   own time, so the per-actor work is proportional to the rays that can hit it. The fast mode does this
   for every actor at once in compiled kernels (sim.raycast.kernels): consecutive rays in chunks of 64 (a
   lidar's one or two firing columns: a narrow vertical band of directions from nearby origins, bounded
-  once per cast), a chunk tested whole against the sphere swept over its ~6 ms time slice, then its rays
-  one by one; it evaluates each actor's pose once per distinct firing time of its candidates, and then
-  makes one backend call per actor; the reference mode does it actor by actor in numpy, the cone from
-  all origins tested on every ray (sim.raycast.culling). Each ray's hit does not depend on which other
-  rays are cast with it, so both give the same hits bit for bit;
+  once per cast; 16 chunks' bounds merged into a super-chunk's, tested first), a chunk tested whole
+  against the sphere swept over its ~6 ms time slice, then its rays one by one; it evaluates each
+  actor's pose once per distinct firing time of its candidates, and then makes one backend call per
+  actor, its rays gathered and its hits written in compiled passes; the reference mode does it actor
+  by actor in numpy, the cone from all origins tested on every ray (sim.raycast.culling). Each ray's
+  hit does not depend on which other rays are cast with it, so both give the same hits bit for bit;
 - the opt-in "instanced" mode casts every actor in one backend call instead: each actor's body-frame copy
   sits at its own offset in one scene, and each (ray, actor) pair becomes a ray in that body frame started
   where it enters the actor's sphere, shifted by the offset and stopped at the sphere's exit; the hits
@@ -53,7 +54,9 @@ from sim.raycast.kernels import (
     bounds3,
     chunk_pairs,
     distinct_groups,
+    expand_runs,
     instanced_rays,
+    mesh_rays,
     near_in_body_numpy,
     near_pairs,
     pack_open_rays,
@@ -61,9 +64,12 @@ from sim.raycast.kernels import (
     ray_faults,
     rays_meeting_boxes,
     refine_hits,
+    run_starts,
     take_hits,
+    take_mesh_hits,
     take_nearest_hits,
 )
+from sim.raycast.memory import retain_freed_memory
 from sim.raycast.sweep import CruisingMotions, is_cruising
 from sim.scene import Scene
 
@@ -215,9 +221,9 @@ def time_groups_of_runs(t: Array) -> tuple[Array, Array]:
     O(N) plus a sort of the runs of equal times (the lidars of a frame: a few sorted sweeps in a row)."""
     if len(t) == 0:
         return t[:0], np.zeros(0, dtype=np.int64)
-    starts = np.flatnonzero(np.concatenate([[True], t[1:] != t[:-1]]))
+    starts = run_starts(t)
     times, run_group = np.unique(t[starts], return_inverse=True)
-    return times, np.repeat(run_group, np.diff(np.append(starts, len(t))))
+    return times, expand_runs(run_group, starts, len(t))
 
 
 def _distinct(g: Array) -> tuple[Array, Array]:
@@ -309,6 +315,7 @@ class SceneCaster:
     def __init__(self, scene: Scene, factory: IntersectorFactory, mode: str = "fast"):
         if mode not in MODES:
             raise InputError(f"ray-casting mode {mode!r} unknown; allowed: {', '.join(MODES)}")
+        retain_freed_memory()  # each cast's arrays reuse the pages of the last (sim.raycast.memory)
         self.scene, self.mode = scene, mode
         static = [i for i, o in enumerate(scene.objects) if o.is_static]
         self._static_index = np.array(static, dtype=np.int32)
@@ -734,23 +741,28 @@ class SceneCaster:
             return
         changed = False  # whether an earlier mesh of this pass shortened some ray
         for row in np.flatnonzero(np.diff(near_offsets) > 0).tolist():
-            a, b = int(near_offsets[row]), int(near_offsets[row + 1])
-            pairs = near[a:b]
-            cand = rows[pairs]
-            o32, d32 = body_o[a:b], body_d[a:b]
             k = slots[row]
-            if changed:  # the sphere test against the nearest hit so far, as mesh by mesh
-                keep = np.flatnonzero(along[a:b] - self._radii[k] <= best[cand])
-                cand, o32, d32, pairs = cand[keep], o32[keep], d32[keep], pairs[keep]
-                if len(cand) == 0:
-                    continue
-            geom, prim, tt = self._actor_intersectors[k].first_hit(o32, d32, best[cand])
-            h = geom >= 0
-            if h.any():
-                hit = cand[h]
-                cast.obj[hit], cast.tri[hit], best[hit] = self._actors[k], prim[h], tt[h]
-                cast.pose_row[hit] = first_pose + group_offsets[row] + local[pairs[h]]
-                changed = True
+            # with changed: the sphere test against the nearest hit so far, as mesh by mesh
+            cand, pairs, o32, d32, tfar = mesh_rays(
+                rows,
+                near,
+                along,
+                near_offsets[row],
+                near_offsets[row + 1],
+                self._radii[k],
+                best,
+                body_o,
+                body_d,
+                changed,
+            )
+            if len(cand) == 0:
+                continue
+            geom, prim, tt = self._actor_intersectors[k].first_hit(o32, d32, tfar)
+            pose = first_pose + int(group_offsets[row])
+            written = (cast.obj, cast.tri, best, cast.pose_row)
+            changed |= take_mesh_hits(
+                cand, pairs, geom, prim, tt, self._actors[k], pose, local, near, *written
+            )
 
     def _slice_spheres(self, slots: list[int], cast: _FastCast) -> tuple[Array, Array]:
         """Bounding spheres of the meshes `slots` swept over each time slice of the cast and over its whole

@@ -91,6 +91,28 @@ def distinct_groups(
     return local, flat[:m], group_offsets
 
 
+@numba.njit(cache=True, nogil=True)
+def run_starts(t: Array) -> Array:  # pragma: no cover - compiled; checked against np.unique in the tests
+    """Rows (R,) where a run of equal values of t (N,) starts (row 0 first; NaN never equals itself)."""
+    starts = np.empty(len(t), np.int64)
+    k = 0
+    for i in range(len(t)):
+        if i == 0 or t[i] != t[i - 1]:
+            starts[k] = i
+            k += 1
+    return starts[:k]
+
+
+@numba.njit(cache=True, nogil=True)
+def expand_runs(value: Array, starts: Array, n: int) -> Array:  # pragma: no cover - compiled; tested
+    """(n,) each row's run's value: value[r] (R,) on the rows starts[r] .. starts[r + 1] (`run_starts`)."""
+    out = np.empty(n, np.int64)
+    for r in range(len(starts)):
+        end = starts[r + 1] if r + 1 < len(starts) else n
+        out[starts[r] : end] = value[r]
+    return out
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _dot3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:  # pragma: no cover
     """a . b summed as numpy's einsum("ij,ij->i") sums three columns: (a0 b0 + a2 b2) + a1 b1."""
@@ -379,12 +401,62 @@ def ray_chunks(
     geo, slices = np.empty((chunks, CHUNK_GEOMETRY)), np.empty(chunks, np.int64)
     super_geo, super_slices = np.empty((supers, CHUNK_GEOMETRY)), np.empty(supers, np.int64)
     args = (o, d, order, group, open_, best, slice_of_group, n_slices)
+    for c in range(chunks):
+        slices[c] = _bound_rays(*args, c * CHUNK_RAYS, min(n, (c + 1) * CHUNK_RAYS), geo[c])
     for sc in range(supers):
-        j0 = sc * SUPER_CHUNKS * CHUNK_RAYS
-        super_slices[sc] = _bound_rays(*args, j0, min(n, j0 + SUPER_CHUNKS * CHUNK_RAYS), super_geo[sc])
-        for c in range(sc * SUPER_CHUNKS, min(chunks, (sc + 1) * SUPER_CHUNKS)):  # their rays are in cache
-            slices[c] = _bound_rays(*args, c * CHUNK_RAYS, min(n, (c + 1) * CHUNK_RAYS), geo[c])
+        c0, c1 = sc * SUPER_CHUNKS, min(chunks, (sc + 1) * SUPER_CHUNKS)
+        super_slices[sc] = _bound_chunks(geo, slices, c0, c1, n_slices, super_geo[sc])
     return geo, slices, super_geo, super_slices
+
+
+BOUND_ROUNDING = 1e-12  # float64 rounding of a super-chunk's band and back side derived from its chunks'
+
+
+@numba.njit(cache=True, nogil=True)
+def _bound_chunks(
+    geo: Array, slices: Array, c0: int, c1: int, n_slices: int, out: Array
+) -> int:  # pragma: no cover - compiled
+    """Write bounds of the rays of chunks c0..c1 (`_bound_rays`' geometry rows geo[c0:c1]) into out
+    (CHUNK_GEOMETRY,), from the chunks' bounds alone (no second pass over the rays); returns their slice.
+    The origin sphere holds the chunks' spheres; the axis is the sum of theirs; a direction d of chunk c
+    (axis h_c, its normal n_c, d . h_c in [back_c, 1], |d . n_c| <= band_c) has d . n = (d . h_c)(h_c . n)
+    + (d . n_c)(n_c . n) for the new normal n, so |d . n| <= |h_c . n| + band_c |n_c . n|, and d . h
+    likewise >= min(back_c a, a) - band_c |n_c . h| with a = h_c . h; d_z range, far and slice combine
+    exactly."""
+    lo0 = lo1 = lo2 = np.inf
+    hi0 = hi1 = hi2 = -np.inf
+    sx = sy = 0.0
+    z_lo, z_hi, far = np.inf, -np.inf, -np.inf
+    s0 = slices[c0]
+    banded = True
+    for c in range(c0, c1):
+        lo0, hi0 = min(lo0, geo[c, 0]), max(hi0, geo[c, 0])
+        lo1, hi1 = min(lo1, geo[c, 1]), max(hi1, geo[c, 1])
+        lo2, hi2 = min(lo2, geo[c, 2]), max(hi2, geo[c, 2])
+        sx += geo[c, 4]
+        sy += geo[c, 5]
+        banded &= geo[c, 6] <= 1.0
+        z_lo, z_hi, far = min(z_lo, geo[c, 8]), max(z_hi, geo[c, 9]), max(far, geo[c, 10])
+        if slices[c] != s0:
+            s0 = n_slices
+    m0, m1, m2 = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
+    h = np.hypot(sx, sy)
+    banded &= h > 1e-6 * (c1 - c0)
+    hx, hy = (sx / h, sy / h) if banded else (1.0, 0.0)
+    radius, band, back = 0.0, 0.0, 1.0
+    for c in range(c0, c1):
+        p0, p1, p2 = geo[c, 0] - m0, geo[c, 1] - m1, geo[c, 2] - m2
+        radius = max(radius, np.sqrt(p0 * p0 + p1 * p1 + p2 * p2) + geo[c, 3])
+        cx, cy, band_c = geo[c, 4], geo[c, 5], geo[c, 6]
+        a, b = cx * hx + cy * hy, cy * hx - cx * hy  # h_c . h, h_c . n (n = (-hy, hx))
+        band = max(band, abs(b) + band_c * abs(a))  # n_c . n = h_c . h
+        back = min(back, min(geo[c, 7] * a, a) - band_c * abs(b))  # |n_c . h| = |h_c . n|
+    if not banded:
+        band, back = 2.0, -1.0  # no horizontal axis: no band
+    out[0], out[1], out[2], out[3] = m0, m1, m2, radius * (1 + 1e-12)
+    out[4], out[5], out[6], out[7] = hx, hy, band + BOUND_ROUNDING, back - BOUND_ROUNDING
+    out[8], out[9], out[10] = z_lo, z_hi, far
+    return s0
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -558,6 +630,70 @@ def take_hits(
         if geom[k] >= 0:
             i = rows[k]
             obj[i], tri[i], best[i] = object_of_geometry[geom[k]], prim[k], t[k]
+
+
+@numba.njit(cache=True, nogil=True)
+def mesh_rays(
+    rows: Array,
+    near: Array,
+    along: Array,
+    a: int,
+    b: int,
+    radius: float,
+    best: Array,
+    body_o: Array,
+    body_d: Array,
+    cull: bool,
+) -> tuple[Array, Array, Array, Array, Array]:  # pragma: no cover - compiled; the caster's equality tests
+    """One mesh's rays of `near_pairs` (its pairs a..b) for its backend call: the rays cand (K,), the
+    pairs' indices into near (K,), float32 body-frame origins and directions (K, 3) and each ray's
+    nearest hit so far (K,); with cull, only the pairs whose sphere still starts before that hit (an
+    earlier mesh of the pass shortened some rays: along - radius <= best, as mesh by mesh)."""
+    m = b - a
+    cand = np.empty(m, np.int64)
+    pairs = np.empty(m, np.int64)
+    o32 = np.empty((m, 3), np.float32)
+    d32 = np.empty((m, 3), np.float32)
+    tfar = np.empty(m)
+    k = 0
+    for p in range(a, b):
+        i = rows[near[p]]
+        if cull and not (along[p] - radius <= best[i]):
+            continue
+        cand[k], pairs[k], tfar[k] = i, p, best[i]
+        for axis in range(3):
+            o32[k, axis], d32[k, axis] = body_o[p, axis], body_d[p, axis]
+        k += 1
+    return cand[:k], pairs[:k], o32[:k], d32[:k], tfar[:k]
+
+
+@numba.njit(cache=True, nogil=True)
+def take_mesh_hits(
+    cand: Array,
+    pairs: Array,
+    geom: Array,
+    prim: Array,
+    t: Array,
+    index: int,
+    first_pose: int,
+    local: Array,
+    near: Array,
+    obj: Array,
+    tri: Array,
+    best: Array,
+    pose_row: Array,
+) -> bool:  # pragma: no cover - compiled; the caster's equality tests cover it
+    """Write one mesh's backend hits on rays cand (K,) (`mesh_rays`: geometry geom (K,), -1: miss;
+    triangle prim, distance t) into the cast's obj (object `index`) / tri / best (N,) and pose_row (its
+    pose: first_pose + the pair's local index, local[near[pairs]]); returns whether any ray was hit."""
+    hit = False
+    for k in range(len(cand)):
+        if geom[k] >= 0:
+            i = cand[k]
+            obj[i], tri[i], best[i] = index, prim[k], t[k]
+            pose_row[i] = first_pose + local[near[pairs[k]]]
+            hit = True
+    return hit
 
 
 INSTANCE_PAD_M = 0.01  # an instanced ray's segment reaches this far past its sphere: >> float32 rounding
