@@ -7,6 +7,7 @@ content does not depend on which frames were simulated before it, on resuming, o
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -41,6 +42,13 @@ from sim.weather.road import mirror_candidates, road_surface
 from sim.weather.spray import plume_returns, track_plumes
 
 Array = np.ndarray
+
+PARALLEL_SWEEPS = True
+"""A clear-weather frame's per-lidar passes (returns, detection, placement) on SWEEP_THREADS threads, lidar by
+lidar (each draws from its own generator and its compiled passes and numpy's draws release the GIL, so
+the same bits as one after another); False: one after another."""
+SWEEP_THREADS = 2  # the caster's thread count (sim.raycast.embree.THREADS): the CPUs the frame may use
+_SWEEP_POOL = ThreadPoolExecutor(max_workers=SWEEP_THREADS)
 
 
 @dataclass(frozen=True)
@@ -297,7 +305,13 @@ class Simulator:
     def lidar_frame(self, k: int) -> tuple[LidarScan, LidarTruth]:
         """All lidars of frame k fused in the ego frame, with exact ground truth."""
         t = self.frame_time_s(k)
-        sweeps = [self.lidar_sweep(i, k, cast) for i, cast in enumerate(self._cast_sweeps(k))]
+        casts = self._cast_sweeps(k)
+        if PARALLEL_SWEEPS and self.config.weather.is_clear and not self.footprint:
+            # independent lidar by lidar: the clear path reads the scene and the hits and nothing else
+            self._reflectivity_by_triangle  # noqa: B018 - made once before the threads read it
+            sweeps = list(_SWEEP_POOL.map(self.lidar_sweep, range(len(casts)), [k] * len(casts), casts))
+        else:
+            sweeps = [self.lidar_sweep(i, k, cast) for i, cast in enumerate(casts)]
         lidar_id = np.concatenate([np.full(len(s.times_s), i, np.uint8) for i, s in enumerate(sweeps)])
         sweep = LidarSweep(
             *(np.concatenate([getattr(s, f) for s in sweeps]) for f in LidarSweep.__dataclass_fields__)

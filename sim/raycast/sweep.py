@@ -51,15 +51,27 @@ class CruisingMotions:
         self.growth = np.linalg.norm(v, axis=1) + np.abs(self.yaw_rate) * np.linalg.norm(
             self.body_centre, axis=1
         )
+        self._last_spans: tuple[Array, Array, tuple[Array, Array]] | None = None
 
     def swept(self, t_lo: float, t_hi: float) -> tuple[Array, Array]:
         """Centres (K, 3) at mid-time and radii (K,) of the spheres swept over [t_lo, t_hi]."""
-        centres, radii = self.swept_spans(np.array([t_lo]), np.array([t_hi]))
+        centres, radii = self._swept_spans(np.array([t_lo]), np.array([t_hi]))
         return centres[0], radii[0]
 
     def swept_spans(self, t_lo: Array, t_hi: Array) -> tuple[Array, Array]:
-        """Centres (S, K, 3) at mid-time and radii (S, K) of the spheres swept over the S spans
-        [t_lo[s], t_hi[s]]."""
+        """Centres (S, K, 3) at mid-time and radii (S, K) (read-only) of the spheres swept over the S spans
+        [t_lo[s], t_hi[s]]; the last spans' are kept: a cast asks for its slices' once for the own body's
+        meshes and once for the actors'."""
+        last = self._last_spans
+        if last is not None and np.array_equal(last[0], t_lo) and np.array_equal(last[1], t_hi):
+            return last[2]
+        spheres = self._swept_spans(t_lo, t_hi)
+        for a in spheres:
+            a.setflags(write=False)
+        self._last_spans = (t_lo.copy(), t_hi.copy(), spheres)
+        return spheres
+
+    def _swept_spans(self, t_lo: Array, t_hi: Array) -> tuple[Array, Array]:
         t, half = (0.5 * (t_lo + t_hi))[:, None], (0.5 * (t_hi - t_lo))[:, None]
         x = 0.5 * self.yaw_rate * t
         i0 = t * np.exp(1j * x) * np.sinc(x / np.pi)

@@ -114,3 +114,26 @@ def test_poses_of_every_cruising_mesh_at_once_equal_each_motions_own_bit_for_bit
             np.testing.assert_array_equal(getattr(poses, field)[rows], getattr(own, field), err_msg=field)
         velocity = spheres.velocity_mps(mesh[rows], times[rows])
         np.testing.assert_array_equal(velocity, motions[k].velocity_mps(times[rows]))
+
+
+def test_the_last_spans_are_kept_and_new_spans_computed_afresh():
+    """A cast asks for its slices' spheres twice (own body, then actors): the second answer is the first's
+    (read-only), and other spans get their own spheres, equal to those of a fresh set of motions."""
+    rng = np.random.default_rng(3)
+    motions = cars(20, rng)
+    body_centres, radii = rng.normal(size=(20, 3)), rng.uniform(1.0, 4.0, 20)
+    spheres = CruisingMotions(motions, body_centres, radii)
+    lo, hi = np.array([0.0, 0.05]), np.array([0.05, 0.1])
+    first = spheres.swept_spans(lo, hi)
+    again = spheres.swept_spans(lo.copy(), hi.copy())
+    assert all(a is b for a, b in zip(first, again, strict=True))
+    assert not first[0].flags.writeable and not first[1].flags.writeable
+    later = spheres.swept_spans(lo + 1.0, hi + 1.0)
+    fresh = CruisingMotions(motions, body_centres, radii).swept_spans(lo + 1.0, hi + 1.0)
+    for a, b in zip(later, fresh, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(later[0], first[0])
+    for s in range(2):  # and each span's sphere is the one swept() gives for it alone
+        centres, swept = spheres.swept(float(lo[s] + 1.0), float(hi[s] + 1.0))
+        np.testing.assert_array_equal(later[0][s], centres)
+        np.testing.assert_array_equal(later[1][s], swept)
