@@ -319,19 +319,24 @@ def _clear_returns(
 
 
 def place_points(
-    rays: LidarRays, rows: Array, range_m: Array, frame_pose: PosesAt | None
+    rays: LidarRays,
+    rows: Array,
+    range_m: Array,
+    frame_pose: PosesAt | None,
+    out: tuple[Array, Array] | None = None,
 ) -> tuple[Array, Array] | None:
     """World positions (D, 3) of the points measured at range_m (D,) along the rays `rows` (D,) of a whole
     sweep, and their coordinates in the ego frame at the ego's pose at each ray's firing column
     (frame_pose None) or at frame_pose (one pose); compiled, `o + r u` and PosesAt.to_body's operations in
-    their order. None where this does not apply (not a whole sweep, a tilted ego, USE_COMPILED off)."""
+    their order; written into `out` (world, stored: C-contiguous (D, 3) float64) where given. None where
+    this does not apply (not a whole sweep, a tilted ego, USE_COMPILED off)."""
     cols = rays.columns
     if not USE_COMPILED or cols is None:
         return None
     pose = cols.poses if frame_pose is None else frame_pose
     if pose.rotation is not None:
         return None
-    world, stored = np.empty((len(rows), 3)), np.empty((len(rows), 3))
+    world, stored = (np.empty((len(rows), 3)), np.empty((len(rows), 3))) if out is None else out
     per_column = cols.channels if frame_pose is None else 0
     _place_points(
         rays.origins_m,

@@ -15,11 +15,19 @@ import numpy as np
 
 import sim.lidar as lidar
 from dogflow.frame import ClutterKind, Frame, LidarScan, LidarTruth, RadarScan, RadarTruth
-from sim.beam_footprint import beam_returns, require_clear_weather, spans_motions, subrays_of
+from sim.beam_footprint import (
+    FootprintReturns,
+    beam_returns,
+    require_clear_weather,
+    spans_motions,
+    subrays_of,
+)
 from sim.ego_body import with_ego_body
 from sim.groundtruth import lidar_truth
 from sim.lidar import (
+    Detections,
     LidarRays,
+    Returns,
     Timing,
     clear_returns,
     detect,
@@ -84,6 +92,38 @@ class LidarSweep:
     clutter_source: Array  # (D,) int32 object whose spray / road image a clutter point is (-1: none)
     mixed_fraction: Array  # (D,) float32 power share of other objects in a mixed pixel (sim.beam_footprint)
     other_object: Array  # (D,) int32 strongest other object in a mixed pixel (-1: none)
+
+    @staticmethod
+    def empty(n: int) -> LidarSweep:
+        """Unfilled arrays for n points."""
+        f32, i32 = np.float32, np.int32
+        return LidarSweep(
+            np.empty((n, 3)),
+            np.empty((n, 3)),
+            np.empty(n),
+            np.empty(n, f32),
+            np.empty(n, i32),
+            np.empty(n, np.uint8),
+            np.empty(n, i32),
+            np.empty(n, f32),
+            np.empty(n, i32),
+        )
+
+    def rows(self, a: int, b: int) -> LidarSweep:
+        """Views of points a..b."""
+        return LidarSweep(*(getattr(self, f.name)[a:b] for f in dataclasses.fields(self)))
+
+
+@dataclass(frozen=True, eq=False)
+class _Detected:
+    """One sweep's returns and detections, with what placing its points needs (`Simulator._store`)."""
+
+    mounted: MountedLidar
+    beams: LidarRays
+    rays: LidarRays  # the rays the returns are along (a footprint's merged beams)
+    returns: Returns
+    det: Detections
+    footprint: FootprintReturns | None
 
 
 class Simulator:
@@ -208,12 +248,18 @@ class Simulator:
         """The sweep of lidar `index` for frame k (detection noise: stream 0; weather particles: stream 1;
         road: stream 2; spray droplets: stream 3); `cast`: its beams, rays and hits when already cast
         (`_cast_sweeps`)."""
-        frame_time_s = self.frame_time_s(k)
+        detected = self._detected(index, k, cast)
+        out = LidarSweep.empty(len(detected.det.rows))
+        self._store(detected, k, out)
+        return out
+
+    def _detected(self, index: int, k: int, cast: tuple[LidarRays, LidarRays, RayHits] | None) -> _Detected:
+        """Lidar `index`'s returns and detections of frame k (`lidar_sweep`)."""
         mounted = self.rig.lidars[index]
         spec = mounted.spec
         footprint = spec.footprint_ring_subrays > 0  # beam footprint: sub-rays cast, merged into returns
         if cast is None:
-            beams, rays = self._beams_and_rays(mounted, frame_time_s)
+            beams, rays = self._beams_and_rays(mounted, self.frame_time_s(k))
             hits = self.caster.cast(rays.origins_m, rays.directions, rays.times_s, spec.max_range_m)
         else:
             beams, rays, hits = cast
@@ -232,38 +278,45 @@ class Simulator:
         fp = beam_returns(spec, beams, returns) if footprint else None
         if fp is not None:  # the footprint merges sub-rays into returns along their beams
             rays, returns = fp.rays, fp.returns
-        det = detect(spec, returns, self.rng(k, index))
+        return _Detected(mounted, beams, rays, returns, detect(spec, returns, self.rng(k, index)), fp)
+
+    def _store(self, detected: _Detected, k: int, out: LidarSweep) -> None:
+        """Write the detected points of one sweep (`_detected`) into `out` (rows of a sweep or of a frame)."""
+        frame_time_s = self.frame_time_s(k)
+        mounted, rays, returns, det, fp = (
+            detected.mounted,
+            detected.rays,
+            detected.returns,
+            detected.det,
+            detected.footprint,
+        )
         d = det.rows  # the detected rays, in firing order
         beam = d if fp is None else fp.beam[d]  # the beam of each detected return
         if fp is None:
-            mixed, other = np.zeros(len(d), np.float32), np.full(len(d), -1, np.int32)
+            out.mixed_fraction[:], out.other_object[:] = 0.0, -1
         else:
-            mixed, other = fp.mixed_fraction[d], fp.other_object[d]
-        t = rays.times_s[d]
-        ego = self.scene.ego
-        placed = None
+            np.take(fp.mixed_fraction, d, out=out.mixed_fraction, mode="clip")
+            np.take(fp.other_object, d, out=out.other_object, mode="clip")
+        np.take(rays.times_s, d, out=out.times_s, mode="clip")
+        placed = False
         if mounted.ego_T_calibrated is None:  # compiled: world and stored points in one pass
             frame_pose = (
-                None if self.config.timing == Timing.RAW else PosesAt.of(ego, np.array([frame_time_s]))
+                None
+                if self.config.timing == Timing.RAW
+                else PosesAt.of(self.scene.ego, np.array([frame_time_s]))
             )
-            placed = place_points(rays, d, det.range_m, frame_pose)
-        if placed is not None:
-            world_meas, stored = placed
+            placed = place_points(rays, d, det.range_m, frame_pose, (out.world_m, out.stored_m)) is not None
+        if not placed:
+            out.world_m[:], out.stored_m[:] = self._place_numpy(
+                mounted, rays, beam, det.range_m, d, frame_time_s
+            )
+        out.intensity[:] = det.intensity
+        np.take(returns.object_index, d, out=out.object_index, mode="clip")
+        np.take(returns.clutter_kind, d, out=out.clutter_kind, mode="clip")
+        if returns.clutter_source is None:
+            out.clutter_source[:] = -1
         else:
-            world_meas, stored = self._place_numpy(mounted, rays, beam, det.range_m, d, frame_time_s)
-        source = returns.clutter_source
-        source = np.full(len(d), -1, np.int32) if source is None else source[d]
-        return LidarSweep(
-            stored,
-            world_meas,
-            t,
-            det.intensity,
-            returns.object_index[d],
-            returns.clutter_kind[d],
-            source,
-            mixed,
-            other,
-        )
+            np.take(returns.clutter_source, d, out=out.clutter_source, mode="clip")
 
     def _place_numpy(
         self,
@@ -303,19 +356,27 @@ class Simulator:
         return world_meas, stored
 
     def lidar_frame(self, k: int) -> tuple[LidarScan, LidarTruth]:
-        """All lidars of frame k fused in the ego frame, with exact ground truth."""
+        """All lidars of frame k fused in the ego frame, with exact ground truth: each sweep's points
+        written once, into its rows of the frame's arrays."""
         t = self.frame_time_s(k)
         casts = self._cast_sweeps(k)
         if PARALLEL_SWEEPS and self.config.weather.is_clear and not self.footprint:
             # independent lidar by lidar: the clear path reads the scene and the hits and nothing else
             self._reflectivity_by_triangle  # noqa: B018 - made once before the threads read it
-            sweeps = list(_SWEEP_POOL.map(self.lidar_sweep, range(len(casts)), [k] * len(casts), casts))
+            lidars = range(len(casts))
+            detected = list(_SWEEP_POOL.map(self._detected, lidars, [k] * len(casts), casts))
         else:
-            sweeps = [self.lidar_sweep(i, k, cast) for i, cast in enumerate(casts)]
-        lidar_id = np.concatenate([np.full(len(s.times_s), i, np.uint8) for i, s in enumerate(sweeps)])
-        sweep = LidarSweep(
-            *(np.concatenate([getattr(s, f) for s in sweeps]) for f in LidarSweep.__dataclass_fields__)
-        )
+            detected = [self._detected(i, k, cast) for i, cast in enumerate(casts)]
+        sizes = [len(x.det.rows) for x in detected]
+        sweep = LidarSweep.empty(sum(sizes))
+        ends = np.cumsum(sizes)
+        parts = [sweep.rows(int(e - n), int(e)) for e, n in zip(ends, sizes, strict=True)]
+        if PARALLEL_SWEEPS and self.config.weather.is_clear and not self.footprint:
+            list(_SWEEP_POOL.map(self._store, detected, [k] * len(casts), parts))
+        else:
+            for x, part in zip(detected, parts, strict=True):
+                self._store(x, k, part)
+        lidar_id = np.repeat(np.arange(len(sizes), dtype=np.uint8), sizes)
         scan = LidarScan(
             sweep.stored_m,
             sweep.intensity,
