@@ -17,6 +17,7 @@ On this scale DoGFlow's threshold 0.008 falls between the levels 2/255 = 0.0078 
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import StrEnum
 from functools import lru_cache
@@ -36,6 +37,12 @@ USE_COMPILED = True
 """The per-ray passes (sweep expansion, clear-weather returns, detection after the draws, point placement)
 through numba kernels doing the numpy reference's float64 operations in its order (the same bits); False:
 the numpy reference."""
+
+THREADS = 2
+"""Threads of the per-lidar passes of a frame (`rig_sweeps` here, detection and placement in
+sim.simulate): the caster's count (sim.raycast.embree.THREADS), the CPUs a frame may use. Each lidar's
+pass writes its own rows and the compiled kernels release the GIL, so the bits do not depend on it."""
+POOL = ThreadPoolExecutor(max_workers=THREADS)
 
 
 class Timing(StrEnum):
@@ -216,11 +223,18 @@ def rig_sweeps(
     n = sum(sizes)
     origins, directions, times = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
     sweeps, start = [], 0
-    for mounted, c, size in zip(lidars, cols, sizes, strict=True):
+    for c, size in zip(cols, sizes, strict=True):
         part = origins[start : start + size], directions[start : start + size], times[start : start + size]
-        expand_sweep(c, _d_ego(mounted).reshape(-1, 3), *part)
         sweeps.append(LidarRays(*part, _channels(len(c.times_s), c.channels), c))
         start += size
+
+    def expand(mounted: MountedLidar, rays: LidarRays) -> None:
+        assert rays.columns is not None
+        expand_sweep(
+            rays.columns, _d_ego(mounted).reshape(-1, 3), rays.origins_m, rays.directions, rays.times_s
+        )
+
+    list(POOL.map(expand, lidars, sweeps))  # each lidar writes its own rows
     return sweeps, origins, directions, times
 
 

@@ -7,7 +7,6 @@ content does not depend on which frames were simulated before it, on resuming, o
 from __future__ import annotations
 
 import dataclasses
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -52,11 +51,9 @@ from sim.weather.spray import plume_returns, track_plumes
 Array = np.ndarray
 
 PARALLEL_SWEEPS = True
-"""A clear-weather frame's per-lidar passes (returns, detection, placement) on SWEEP_THREADS threads, lidar by
-lidar (each draws from its own generator and its compiled passes and numpy's draws release the GIL, so
-the same bits as one after another); False: one after another."""
-SWEEP_THREADS = 2  # the caster's thread count (sim.raycast.embree.THREADS): the CPUs the frame may use
-_SWEEP_POOL = ThreadPoolExecutor(max_workers=SWEEP_THREADS)
+"""A clear-weather frame's per-lidar passes (returns, detection, placement) on sim.lidar.THREADS threads,
+lidar by lidar (each draws from its own generator, writes its own rows, and its compiled passes and
+numpy's draws release the GIL: the same bits as one after another); False: one after another."""
 
 
 @dataclass(frozen=True)
@@ -364,7 +361,7 @@ class Simulator:
             # independent lidar by lidar: the clear path reads the scene and the hits and nothing else
             self._reflectivity_by_triangle  # noqa: B018 - made once before the threads read it
             lidars = range(len(casts))
-            detected = list(_SWEEP_POOL.map(self._detected, lidars, [k] * len(casts), casts))
+            detected = list(lidar.POOL.map(self._detected, lidars, [k] * len(casts), casts))
         else:
             detected = [self._detected(i, k, cast) for i, cast in enumerate(casts)]
         sizes = [len(x.det.rows) for x in detected]
@@ -372,7 +369,7 @@ class Simulator:
         ends = np.cumsum(sizes)
         parts = [sweep.rows(int(e - n), int(e)) for e, n in zip(ends, sizes, strict=True)]
         if PARALLEL_SWEEPS and self.config.weather.is_clear and not self.footprint:
-            list(_SWEEP_POOL.map(self._store, detected, [k] * len(casts), parts))
+            list(lidar.POOL.map(self._store, detected, [k] * len(casts), parts))
         else:
             for x, part in zip(detected, parts, strict=True):
                 self._store(x, k, part)
