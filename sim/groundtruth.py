@@ -52,6 +52,27 @@ def _rows_by_object(object_index: Array, is_static: Array) -> list[tuple[int, Ar
     return [(int(object_index[r[0]]), r) for r in np.split(rows, cuts)]
 
 
+@numba.njit(cache=True, nogil=True)
+def _moving_rows(object_index: Array, is_moving: Array) -> tuple[Array, Array]:  # pragma: no cover
+    """`_rows_by_object` in one counting pass: the rows (M,) int64 of the points on moving objects,
+    ascending within each object, object after object, and where each object's rows start (K + 1,)."""
+    starts = np.zeros(len(is_moving) + 1, np.int64)
+    for i in range(len(object_index)):
+        k = object_index[i]
+        if k >= 0 and is_moving[k]:
+            starts[k + 1] += 1
+    for k in range(len(is_moving)):
+        starts[k + 1] += starts[k]
+    rows = np.empty(starts[-1], np.int64)
+    fill = starts[:-1].copy()
+    for i in range(len(object_index)):
+        k = object_index[i]
+        if k >= 0 and is_moving[k]:
+            rows[fill[k]] = i
+            fill[k] += 1
+    return rows, starts
+
+
 # the compiled passes (planar motions in object_motion, the per-point truth in lidar_truth); False: the
 # numpy references (object_motion_numpy for every object, flow_and_velocity)
 USE_COMPILED = True
@@ -70,13 +91,15 @@ def object_motion(
     if not USE_COMPILED:
         return object_motion_numpy(scene, object_index, world_m, times_s, dt_s)
     velocity, displacement = np.zeros(world_m.shape), np.zeros(world_m.shape)  # zero pages, not a fill
-    by_object = _rows_by_object(object_index, scene.is_static)
-    if not by_object:
+    # every moving object's rows, object after object (one counting pass, `_rows_by_object`'s order)
+    rows, starts = _moving_rows(object_index, ~scene.is_static)
+    hit_objects = np.flatnonzero(np.diff(starts))
+    if len(hit_objects) == 0:
         return velocity, displacement
+    offsets = np.append(starts[hit_objects], len(rows))
+    by_object = [(int(o), rows[a:b]) for o, a, b in zip(hit_objects, offsets[:-1], offsets[1:], strict=True)]
     # each object's distinct capture times (in order of first appearance) and each point's among them,
     # for every object in one compiled pass over one grouping of all the frame's times
-    rows = np.concatenate([r for _, r in by_object])
-    offsets = np.cumsum([0] + [len(r) for _, r in by_object])
     distinct_times, group = time_groups_of_runs(times_s)
     local, flat, group_offsets = distinct_groups(rows, offsets, group, len(distinct_times))
     parts, planar = [], []
