@@ -99,9 +99,10 @@ def object_motion(
     offsets = np.append(starts[hit_objects], len(rows))
     by_object = [(int(o), rows[a:b]) for o, a, b in zip(hit_objects, offsets[:-1], offsets[1:], strict=True)]
     # each object's distinct capture times (in order of first appearance) and each point's among them,
-    # for every object in one compiled pass over one grouping of all the frame's times
-    distinct_times, group = time_groups_of_runs(times_s)
-    local, flat, group_offsets = distinct_groups(rows, offsets, group, len(distinct_times))
+    # for every object in one compiled pass over one grouping of the moving points' times (object after
+    # object, each object's in firing order: runs of equal times)
+    distinct_times, group = time_groups_of_runs(times_s[rows])
+    local, flat, group_offsets = distinct_groups(np.arange(len(rows)), offsets, group, len(distinct_times))
     parts, planar = [], []
     cruising = _cruising_motions(scene, by_object, distinct_times[flat], group_offsets, dt_s)
     for j, (index, object_rows) in enumerate(by_object):
