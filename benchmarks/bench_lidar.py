@@ -8,7 +8,8 @@ the frame's rays (all lidars of the rig, the same float32 rays) on the simulator
 repetition times the raw cast and then `Simulator.lidar_frame` back to back (paired); the tables give
 medians over repetitions and ratios against the raw cast of the same repetition.
 
-The frame is split into its parts by timing the functions that do them (wrapped for the run):
+The frame is split into its parts by timing the functions that do them (wrapped for the run; the wall
+time during which any of a part's functions runs, so the lidars' detections on two threads count once):
 sweep generation (`sweep_rays`, `rig_sweeps`), Embree (every intersector call), float64 refinement
 (`_refine`), culling and transforms (the rest of `caster.cast`), detection (reflectivity, returns or
 `clear_returns`, `detect`),
@@ -29,6 +30,7 @@ import argparse
 import dataclasses
 import math
 import statistics
+import threading
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
@@ -55,18 +57,28 @@ PARTS = ("sweep", "cull+transform", "embree", "refine", "detection", "truth", "s
 
 
 class PartTimer:
-    """Seconds spent in the wrapped functions, by part, while `active`."""
+    """Wall seconds during which at least one wrapped function of a part runs, by part (the frame runs
+    its lidars' detections on two threads: their overlap counts once)."""
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = defaultdict(float)
+        self._running: dict[str, int] = defaultdict(int)
+        self._since: dict[str, float] = {}
+        self._lock = threading.Lock()
 
     def wrap(self, part: str, fn: Callable[..., Any]) -> Callable[..., Any]:
         def timed(*args: Any, **kwargs: Any) -> Any:
-            start = time.perf_counter()
+            with self._lock:
+                if self._running[part] == 0:
+                    self._since[part] = time.perf_counter()
+                self._running[part] += 1
             try:
                 return fn(*args, **kwargs)
             finally:
-                self.seconds[part] += time.perf_counter() - start
+                with self._lock:
+                    self._running[part] -= 1
+                    if self._running[part] == 0:
+                        self.seconds[part] += time.perf_counter() - self._since[part]
 
         return timed
 
