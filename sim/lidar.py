@@ -43,6 +43,7 @@ THREADS = 2
 sim.simulate): the caster's count (sim.raycast.embree.THREADS), the CPUs a frame may use. Each lidar's
 pass writes its own rows and the compiled kernels release the GIL, so the bits do not depend on it."""
 POOL = ThreadPoolExecutor(max_workers=THREADS)
+PARALLEL = True  # the per-lidar passes on POOL (clear weather); False: one lidar after another, same bits
 
 
 class Timing(StrEnum):
@@ -234,7 +235,11 @@ def rig_sweeps(
             rays.columns, _d_ego(mounted).reshape(-1, 3), rays.origins_m, rays.directions, rays.times_s
         )
 
-    list(POOL.map(expand, lidars, sweeps))  # each lidar writes its own rows
+    if PARALLEL:
+        list(POOL.map(expand, lidars, sweeps))  # each lidar writes its own rows
+    else:
+        for mounted, rays in zip(lidars, sweeps, strict=True):
+            expand(mounted, rays)
     return sweeps, origins, directions, times
 
 

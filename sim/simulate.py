@@ -50,11 +50,6 @@ from sim.weather.spray import plume_returns, track_plumes
 
 Array = np.ndarray
 
-PARALLEL_SWEEPS = True
-"""A clear-weather frame's per-lidar passes (returns, detection, placement) on sim.lidar.THREADS threads,
-lidar by lidar (each draws from its own generator, writes its own rows, and its compiled passes and
-numpy's draws release the GIL: the same bits as one after another); False: one after another."""
-
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -357,7 +352,7 @@ class Simulator:
         written once, into its rows of the frame's arrays."""
         t = self.frame_time_s(k)
         casts = self._cast_sweeps(k)
-        if PARALLEL_SWEEPS and self.config.weather.is_clear and not self.footprint:
+        if lidar.PARALLEL and self.config.weather.is_clear and not self.footprint:
             # independent lidar by lidar: the clear path reads the scene and the hits and nothing else
             self._reflectivity_by_triangle  # noqa: B018 - made once before the threads read it
             lidars = range(len(casts))
@@ -368,7 +363,7 @@ class Simulator:
         sweep = LidarSweep.empty(sum(sizes))
         ends = np.cumsum(sizes)
         parts = [sweep.rows(int(e - n), int(e)) for e, n in zip(ends, sizes, strict=True)]
-        if PARALLEL_SWEEPS and self.config.weather.is_clear and not self.footprint:
+        if lidar.PARALLEL and self.config.weather.is_clear and not self.footprint:
             list(lidar.POOL.map(self._store, detected, [k] * len(casts), parts))
         else:
             for x, part in zip(detected, parts, strict=True):

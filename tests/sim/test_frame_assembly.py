@@ -1,5 +1,5 @@
 """A lidar frame's assembly: every lidar's points written once into its rows of the frame's arrays, on
-threads (sim.simulate.PARALLEL_SWEEPS) or one lidar after another, equal the lidars' own sweeps
+threads (sim.lidar.PARALLEL) or one lidar after another, equal the lidars' own sweeps
 (`Simulator.lidar_sweep`, each drawn from its own generator) concatenated in rig order, bit for bit."""
 
 import threading
@@ -7,7 +7,7 @@ import threading
 import numpy as np
 import pytest
 
-import sim.simulate as simulate
+import sim.lidar as lidar
 from scenarios.build import build
 from scenarios.spec import load_scenario
 from sim.simulate import Simulator
@@ -51,7 +51,7 @@ def test_threaded_frame_equals_the_lidars_sweeps_concatenated(convoy, monkeypatc
 
 def test_threaded_frame_equals_the_frame_one_lidar_after_another(convoy, monkeypatch):
     threaded = convoy.lidar_frame(2)
-    monkeypatch.setattr(simulate, "PARALLEL_SWEEPS", False)
+    monkeypatch.setattr(lidar, "PARALLEL", False)
     sequential = convoy.lidar_frame(2)
     for a, b in zip(threaded, sequential, strict=True):
         for name, value in vars(b).items():
