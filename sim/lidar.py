@@ -38,12 +38,14 @@ USE_COMPILED = True
 through numba kernels doing the numpy reference's float64 operations in its order (the same bits); False:
 the numpy reference."""
 
-THREADS = 2
-"""Threads of the per-lidar passes of a frame (`rig_sweeps` here, detection and placement in
-sim.simulate): the caster's count (sim.raycast.embree.THREADS), the CPUs a frame may use. Each lidar's
-pass writes its own rows and the compiled kernels release the GIL, so the bits do not depend on it."""
+PARALLEL = False
+"""Opt-in: a clear frame's per-lidar passes (`rig_sweeps` here, detection and placement in sim.simulate)
+on POOL's THREADS threads, each lidar writing its own rows (the compiled kernels and numpy's draws release
+the GIL; the same bits either way). Off by default: on the shared 2-core machine (load 6-12) the threads
+cost more than one lidar after another, paired in one process (2026-12-21): wall time +4 % (detections),
++10 % (sweeps), +54 % (point writes), CPU time +11-14 %; a whole frame +0-4 % wall."""
+THREADS = 2  # the caster's count (sim.raycast.embree.THREADS)
 POOL = ThreadPoolExecutor(max_workers=THREADS)
-PARALLEL = True  # the per-lidar passes on POOL (clear weather); False: one lidar after another, same bits
 
 
 class Timing(StrEnum):

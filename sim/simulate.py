@@ -111,7 +111,6 @@ class _Detected:
     """One sweep's returns and detections, with what placing its points needs (`Simulator._store`)."""
 
     mounted: MountedLidar
-    beams: LidarRays
     rays: LidarRays  # the rays the returns are along (a footprint's merged beams)
     returns: Returns
     det: Detections
@@ -270,10 +269,11 @@ class Simulator:
         fp = beam_returns(spec, beams, returns) if footprint else None
         if fp is not None:  # the footprint merges sub-rays into returns along their beams
             rays, returns = fp.rays, fp.returns
-        return _Detected(mounted, beams, rays, returns, detect(spec, returns, self.rng(k, index)), fp)
+        return _Detected(mounted, rays, returns, detect(spec, returns, self.rng(k, index)), fp)
 
     def _store(self, detected: _Detected, k: int, out: LidarSweep) -> None:
-        """Write the detected points of one sweep (`_detected`) into `out` (rows of a sweep or of a frame)."""
+        """Write the detected points of one sweep (`_detected`) into `out` (rows of a sweep or of a frame;
+        the gathers clip, which never buffers: the rows are in range)."""
         frame_time_s = self.frame_time_s(k)
         mounted, rays, returns, det, fp = (
             detected.mounted,
@@ -352,8 +352,9 @@ class Simulator:
         written once, into its rows of the frame's arrays."""
         t = self.frame_time_s(k)
         casts = self._cast_sweeps(k)
-        if lidar.PARALLEL and self.config.weather.is_clear and not self.footprint:
-            # independent lidar by lidar: the clear path reads the scene and the hits and nothing else
+        # independent lidar by lidar: the clear path reads the scene and the hits and nothing else
+        threaded = lidar.PARALLEL and self.config.weather.is_clear and not self.footprint
+        if threaded:
             self._reflectivity_by_triangle  # noqa: B018 - made once before the threads read it
             lidars = range(len(casts))
             detected = list(lidar.POOL.map(self._detected, lidars, [k] * len(casts), casts))
@@ -363,7 +364,7 @@ class Simulator:
         sweep = LidarSweep.empty(sum(sizes))
         ends = np.cumsum(sizes)
         parts = [sweep.rows(int(e - n), int(e)) for e, n in zip(ends, sizes, strict=True)]
-        if lidar.PARALLEL and self.config.weather.is_clear and not self.footprint:
+        if threaded:
             list(lidar.POOL.map(self._store, detected, [k] * len(casts), parts))
         else:
             for x, part in zip(detected, parts, strict=True):

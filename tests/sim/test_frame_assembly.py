@@ -1,5 +1,5 @@
-"""A lidar frame's assembly: every lidar's points written once into its rows of the frame's arrays, on
-threads (sim.lidar.PARALLEL) or one lidar after another, equal the lidars' own sweeps
+"""A lidar frame's assembly: every lidar's points written once into its rows of the frame's arrays, one
+lidar after another or on threads (opt-in sim.lidar.PARALLEL), equal the lidars' own sweeps
 (`Simulator.lidar_sweep`, each drawn from its own generator) concatenated in rig order, bit for bit."""
 
 import threading
@@ -23,8 +23,10 @@ def _same(a, b, name):
     assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), name
 
 
-def test_threaded_frame_equals_the_lidars_sweeps_concatenated(convoy, monkeypatch):
+@pytest.mark.parametrize("threaded", [False, True])
+def test_frame_equals_the_lidars_sweeps_concatenated(convoy, threaded, monkeypatch):
     sim, k = convoy, 1
+    monkeypatch.setattr(lidar, "PARALLEL", threaded)
     threads = set()
     detected = Simulator._detected
 
@@ -34,7 +36,7 @@ def test_threaded_frame_equals_the_lidars_sweeps_concatenated(convoy, monkeypatc
 
     monkeypatch.setattr(Simulator, "_detected", spy)
     scan, truth = sim.lidar_frame(k)
-    assert len(threads) == 2  # the six lidars went through both threads of the pool
+    assert len(threads) == (2 if threaded else 1)  # threaded: the six lidars went through both threads
     sweeps = [sim.lidar_sweep(i, k) for i in range(len(sim.rig.lidars))]
     assert all(len(s.times_s) > 1000 for s in sweeps)
     t = sim.frame_time_s(k)
@@ -50,6 +52,7 @@ def test_threaded_frame_equals_the_lidars_sweeps_concatenated(convoy, monkeypatc
 
 
 def test_threaded_frame_equals_the_frame_one_lidar_after_another(convoy, monkeypatch):
+    monkeypatch.setattr(lidar, "PARALLEL", True)
     threaded = convoy.lidar_frame(2)
     monkeypatch.setattr(lidar, "PARALLEL", False)
     sequential = convoy.lidar_frame(2)
