@@ -131,7 +131,48 @@ def _keys_compiled(
         config.doppler_resolution_mps,
         config.doppler_bins,
     )
-    return _unique_kernel(keys, np.argsort(keys))
+    return _unique_kernel(keys, radix_order(keys))
+
+
+_RADIX_BITS = 11  # digits of 11 bits: a 2048-entry histogram per pass, five passes for the keys' 52 bits
+
+
+@numba.njit(cache=True, nogil=True)
+def radix_order(keys: Array) -> Array:  # pragma: no cover - compiled; checked against np.argsort
+    """(N,) int64 stable ascending order of int64 keys (N,): an LSD radix sort of key - min(keys) over as
+    many 11-bit digits as max - min spans. The order np.argsort(keys, kind="stable") gives; branch-free,
+    where a comparison sort of these keys is several times slower."""
+    n = len(keys)
+    order = np.arange(n)
+    if n < 2:
+        return order
+    lo, hi = keys.min(), keys.max()
+    span = np.uint64(hi) - np.uint64(lo)  # modular: the exact span even across the sign
+    shifted = np.empty(n, dtype=np.uint64)
+    for i in range(n):
+        shifted[i] = np.uint64(keys[i]) - np.uint64(lo)
+    buckets = 1 << _RADIX_BITS
+    mask = np.uint64(buckets - 1)
+    count = np.empty(buckets, dtype=np.int64)
+    spare = np.empty(n, dtype=np.int64)
+    shift = np.uint64(0)
+    while shift < 64 and (span >> shift) != 0:
+        count[:] = 0
+        for i in range(n):
+            count[(shifted[i] >> shift) & mask] += 1
+        total = 0
+        for b in range(buckets):
+            c = count[b]
+            count[b] = total
+            total += c
+        for j in range(n):
+            i = order[j]
+            b = (shifted[i] >> shift) & mask
+            spare[count[b]] = i
+            count[b] += 1
+        order, spare = spare, order
+        shift += np.uint64(_RADIX_BITS)
+    return order
 
 
 @numba.njit(cache=True, nogil=True)

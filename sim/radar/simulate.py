@@ -43,10 +43,10 @@ import numpy as np
 
 from dogflow.errors import InputError
 from dogflow.frame import RadarOrigin, RadarScan, RadarTruth
-from sim.radar.cells import Cells, local_maxima, merge
+from sim.radar.cells import Cells, local_maxima, local_maxima_numpy
 from sim.radar.config import RadarConfig
 from sim.radar.detection import FalseAlarms, detect_cells, false_alarms, rain_clutter, reported_rcs_dbsm
-from sim.radar.measurement import alias, directions_of, geometry_of, in_coverage, measure
+from sim.radar.measurement import directions_of, measure
 from sim.radar.multipath import (
     GhostCandidates,
     InterferenceCandidates,
@@ -58,6 +58,7 @@ from sim.radar.multipath import (
     interference_of,
     planes_of,
 )
+from sim.radar.scan_cells import covered_cells, covered_cells_numpy
 from sim.radar.scatterers import (
     Fan,
     Kinematics,
@@ -65,12 +66,14 @@ from sim.radar.scatterers import (
     SensorState,
     SurfaceReturns,
     direct_scatterers,
+    direct_scatterers_numpy,
     fan_of,
     fan_rays,
     kinematics_at,
     scene_tables,
     sensor_state,
     surface_returns,
+    surface_returns_numpy,
 )
 from sim.raycast.base import RayCaster, RayHits
 from sim.rig import MountedRadar, Rig
@@ -78,6 +81,9 @@ from sim.scene import Scene
 from sim.weather import radar_specific_attenuation_db_per_km
 
 Array = np.ndarray
+
+USE_COMPILED = True
+"""The compiled passes of a scan (numba); False runs every stage's numpy reference, the same bits."""
 
 STREAM_GHOSTS = 0
 STREAM_DETECTION = 1
@@ -190,8 +196,11 @@ class _Detected:
 def _scatter(job: _ScanJob) -> _Scattered:
     """Steps 2-3: surface patches, direct scatterers with range spread, the ghosts' draws and paths."""
     cfg, mp = job.config, job.config.multipath
-    returns = surface_returns(job.scene, cfg, job.fan, job.state, job.hits, job.kin, job.rain_rate_mmph)
-    direct = direct_scatterers(cfg, job.fan, job.state, returns, job.kin)
+    patches = surface_returns if USE_COMPILED else surface_returns_numpy
+    returns = patches(job.scene, cfg, job.fan, job.state, job.hits, job.kin, job.rain_rate_mmph)
+    direct = (direct_scatterers if USE_COMPILED else direct_scatterers_numpy)(
+        cfg, job.fan, job.state, returns, job.kin
+    )
     candidates = None
     if len(job.planes) or mp.double_bounce_probability or mp.underbody_probability:
         rng = job.rng(STREAM_GHOSTS)
@@ -209,14 +218,12 @@ def _detect(job: _ScanJob, scattered: _Scattered, ghost_clear: Array) -> _Detect
             ghosts_of(cfg, job.state, ret, job.planes, scattered.ghosts, ghost_clear, job.rain_rate_mmph)
         )
     sc = Scatterers.concat(parts)
-    g = geometry_of(job.state.to_sensor(sc.position_m))
-    keep = np.flatnonzero(in_coverage(cfg, g) & (sc.snr >= 10.0 ** (cfg.prune_snr_db / 10.0)))
-    v_meas = alias(sc.radial_velocity_mps[keep], cfg.v_max_mps)
-    cells = merge(cfg, g.range_m[keep], np.take(g.direction, keep, axis=0), v_meas, sc.snr[keep])
+    keep, cells = (covered_cells if USE_COMPILED else covered_cells_numpy)(cfg, job.state, sc)
     outcome = detect_cells(cfg, cells.snr, job.rng(STREAM_DETECTION))
     hit = np.flatnonzero(outcome.detected)
     if cfg.peak_search:
-        hit = hit[local_maxima(cells.key[hit], outcome.measured_snr[hit])]
+        peaks = local_maxima if USE_COMPILED else local_maxima_numpy
+        hit = hit[peaks(cells.key[hit], outcome.measured_snr[hit])]
     dom = keep[cells.dominant[hit]]  # strongest scatterer of each detection
     origin = sc.origin[dom]
     parent = sc.parent[dom]

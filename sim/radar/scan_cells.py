@@ -1,0 +1,234 @@
+"""Steps 4-5 of a scan in one compiled pass: the scatterers' sensor-frame geometry, coverage and pruning,
+Doppler aliasing and the resolution-cell merge (`covered_cells`).
+
+The numpy reference is `covered_cells_numpy`: sim.radar.measurement.geometry_of, in_coverage and alias, then
+sim.radar.cells.merge_numpy, one numpy call per step. The compiled path makes the same floating-point
+operations in the same order (products rounded one by one, the squared range summed as np.einsum sums it,
+numpy's remainder, np.deg2rad / np.rad2deg as their multiplications), and leaves the transcendental functions
+whose numba versions differ from numpy's in the last bit (arctan2, arcsin: numpy's SIMD loops) to numpy, on
+whole arrays between the passes. sqrt and hypot are correctly rounded or libm's in both, the same bits
+(tests/sim/radar/test_radar_scan_cells.py checks them on this machine). The result is equal bit for bit.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from sim.radar.cells import (
+    _AZIMUTH_BITS,
+    _DOPPLER_BITS,
+    _ELEVATION_BITS,
+    _OFFSET_A,
+    _OFFSET_E,
+    Cells,
+    _unique_kernel,
+    merge_numpy,
+    radix_order,
+)
+from sim.radar.config import RadarConfig
+from sim.radar.kernels import _dot3
+from sim.radar.measurement import alias, geometry_of, in_coverage
+from sim.radar.scatterers import Scatterers, SensorState
+
+Array = np.ndarray
+
+
+def covered_cells_numpy(config: RadarConfig, state: SensorState, sc: Scatterers) -> tuple[Array, Cells]:
+    """The scatterers `sc` (S,) of one scan that the radar covers above `prune_snr_db`: their rows keep (N,)
+    int64 and their cells (sim.radar.cells.Cells, `dominant` indexing keep), one numpy call per step."""
+    g = geometry_of(state.to_sensor(sc.position_m))
+    keep = np.flatnonzero(in_coverage(config, g) & (sc.snr >= 10.0 ** (config.prune_snr_db / 10.0)))
+    v_meas = alias(sc.radial_velocity_mps[keep], config.v_max_mps)
+    return keep, merge_numpy(
+        config, g.range_m[keep], np.take(g.direction, keep, axis=0), v_meas, sc.snr[keep]
+    )
+
+
+def covered_cells(config: RadarConfig, state: SensorState, sc: Scatterers) -> tuple[Array, Cells]:
+    """`covered_cells_numpy` in three compiled passes with numpy's arctan2 / arcsin between them."""
+    if len(sc) == 0:
+        return covered_cells_numpy(config, state, sc)
+    range_m, u = _ranges_kernel(state.to_sensor(sc.position_m))
+    azimuth = np.arctan2(u[:, 1], u[:, 0])
+    elevation = np.arcsin(np.clip(u[:, 2], -1.0, 1.0))
+    blind = np.asarray(config.blind_sectors_deg, dtype=np.float64).reshape(-1, 2)
+    keep, v_meas = _coverage_kernel(
+        range_m,
+        azimuth,
+        elevation,
+        sc.snr,
+        sc.radial_velocity_mps,
+        config.min_range_m,
+        config.max_range_m,
+        float(np.deg2rad(config.azimuth_fov_deg) + 1e-12),
+        config.elevation_fov_near_range_m,
+        max(config.max_range_m - config.elevation_fov_near_range_m, 1e-9),
+        config.elevation_fov_deg,
+        config.elevation_fov_far_deg - config.elevation_fov_deg,
+        blind,
+        10.0 ** (config.prune_snr_db / 10.0),
+        config.v_max_mps,
+    )
+    if len(keep) == 0:
+        return keep, merge_numpy(config, range_m[keep], u[keep], v_meas, sc.snr[keep])
+    key, sums, dominant, count, mz_unit = _merge_kernel(
+        keep,
+        range_m,
+        u,
+        elevation,
+        v_meas,
+        sc.snr,
+        config.range_resolution_m,
+        float(np.deg2rad(config.azimuth_resolution_deg)),
+        float(np.deg2rad(config.elevation_resolution_deg)),
+        config.v_max_mps,
+        config.doppler_resolution_mps,
+        config.doppler_bins,
+    )
+    cells = Cells(
+        key=key,
+        snr=sums[0],
+        range_m=sums[1],
+        azimuth_rad=np.arctan2(sums[4], sums[3]),
+        elevation_rad=np.arcsin(mz_unit),
+        radial_velocity_mps=sums[2],
+        dominant=dominant,
+        count=count,
+    )
+    return keep, cells
+
+
+@numba.njit(cache=True, nogil=True)
+def _ranges_kernel(points_m: Array) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked
+    # geometry_of: r = sqrt(einsum(p, p)), u = p / max(r, 1e-12)
+    n = len(points_m)
+    range_m = np.empty(n)
+    u = np.empty((n, 3))
+    for i in range(n):
+        r = np.sqrt(_dot3(points_m[i], points_m[i]))
+        range_m[i] = r
+        scale = max(r, 1e-12)
+        for c in range(3):
+            u[i, c] = points_m[i, c] / scale
+    return range_m, u
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _remainder(a: float, b: float) -> float:  # pragma: no cover - compiled; numpy's npy_remainder
+    mod = np.fmod(a, b)
+    if b == 0.0:
+        return mod
+    if mod != 0.0:
+        if (b < 0.0) != (mod < 0.0):
+            mod += b
+    else:
+        mod = np.copysign(0.0, b)
+    return mod
+
+
+@numba.njit(cache=True, nogil=True)
+def _coverage_kernel(
+    range_m: Array,
+    azimuth: Array,
+    elevation: Array,
+    snr: Array,
+    radial_velocity_mps: Array,
+    min_range_m: float,
+    max_range_m: float,
+    azimuth_limit_rad: float,
+    near_m: float,
+    near_to_far_m: float,
+    fov_deg: float,
+    fov_change_deg: float,
+    blind_deg: Array,
+    prune: float,
+    v_max: float,
+) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against numpy
+    # in_coverage & (snr >= prune), then alias of the kept rows: (N,) int64 rows and their aliased v_r
+    n = len(range_m)
+    keep = np.empty(n, dtype=np.int64)
+    v_meas = np.empty(n)
+    m = 0
+    for i in range(n):
+        r = range_m[i]
+        ok = r >= min_range_m and r < max_range_m
+        ok = ok and abs(azimuth[i]) <= azimuth_limit_rad
+        frac = (r - near_m) / near_to_far_m
+        if frac < 0.0:  # np.clip(frac, 0, 1)
+            frac = 0.0
+        elif frac > 1.0:
+            frac = 1.0
+        limit = (fov_deg + frac * fov_change_deg) * (np.pi / 180.0)  # np.deg2rad
+        ok = ok and abs(elevation[i]) <= limit + 1e-12
+        if ok and len(blind_deg):
+            az_deg = azimuth[i] * (180.0 / np.pi)  # np.rad2deg
+            for s in range(len(blind_deg)):
+                if az_deg >= blind_deg[s, 0] and az_deg <= blind_deg[s, 1]:
+                    ok = False
+        if ok and snr[i] >= prune:
+            keep[m] = i
+            v_meas[m] = _remainder(radial_velocity_mps[i] + v_max, 2.0 * v_max) - v_max
+            m += 1
+    return keep[:m].copy(), v_meas[:m].copy()
+
+
+@numba.njit(cache=True, nogil=True)
+def _merge_kernel(
+    keep: Array,
+    range_m: Array,
+    u: Array,
+    elevation: Array,
+    v_meas: Array,
+    snr: Array,
+    d_r: float,
+    d_sin: float,
+    d_el: float,
+    v_max: float,
+    d_v: float,
+    bins: int,
+) -> tuple[Array, Array, Array, Array, Array]:  # pragma: no cover - compiled; checked against numpy
+    # cells._merge on the kept rows: keys, unique cells, per-cell sums (np.bincount's order), means
+    n = len(keep)
+    key = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        i = keep[j]
+        sin_az = u[i, 1] / max(np.hypot(u[i, 0], u[i, 1]), 1e-300)
+        i_r = np.int64(np.floor(range_m[i] / d_r))
+        i_a = np.int64(np.floor(sin_az / d_sin))
+        i_e = np.int64(np.floor(elevation[i] / d_el))  # arcsin(clip(u_z)) of the kept row, as merge's
+        i_v = np.int64(np.floor((v_meas[j] + v_max) / d_v))
+        if i_v < 0:
+            i_v = np.int64(0)
+        elif i_v > bins - 1:
+            i_v = np.int64(bins - 1)
+        k = i_r << (_AZIMUTH_BITS + _ELEVATION_BITS + _DOPPLER_BITS)
+        k |= (i_a + _OFFSET_A) << (_ELEVATION_BITS + _DOPPLER_BITS)
+        k |= (i_e + _OFFSET_E) << _DOPPLER_BITS
+        key[j] = k | i_v
+    unique, inv = _unique_kernel(key, radix_order(key))
+    c = len(unique)
+    sums = np.zeros((6, c))
+    strongest = np.zeros(c)
+    dominant = np.empty(c, dtype=np.int64)
+    count = np.zeros(c, dtype=np.int64)
+    for j in range(n):
+        i, k, s = keep[j], inv[j], snr[keep[j]]
+        sums[0, k] += s
+        sums[1, k] += s * range_m[i]
+        sums[2, k] += s * v_meas[j]
+        sums[3, k] += s * u[i, 0]
+        sums[4, k] += s * u[i, 1]
+        sums[5, k] += s * u[i, 2]
+        count[k] += 1
+        if s >= strongest[k]:  # the later of equals, as the reference's last write
+            strongest[k] = s
+            dominant[k] = j
+    mz_unit = np.empty(c)
+    for cell in range(c):
+        total, mx, my, mz = sums[0, cell], sums[3, cell], sums[4, cell], sums[5, cell]
+        sums[1, cell] /= total
+        sums[2, cell] /= total
+        z = mz / np.sqrt(mx * mx + my * my + mz * mz)
+        mz_unit[cell] = -1.0 if z < -1.0 else (1.0 if z > 1.0 else z)  # np.clip (NaN stays NaN)
+    return unique, sums, dominant, count, mz_unit
