@@ -1,0 +1,133 @@
+"""The compiled coverage and cell merge of a scan (sim.radar.scan_cells) equals its numpy reference bit for
+bit, the radix order equals numpy's stable argsort, the libm functions the kernels use equal numpy's here, and the
+whole rig's scans through the compiled stages (simulate.USE_COMPILED) equal the numpy references'."""
+
+import numba
+import numpy as np
+import pytest
+
+from scenarios.build import build
+from scenarios.spec import parse_scenario, read_toml_document, resolve_scenario_path
+from sim.radar import RadarConfig, simulate
+from sim.radar.cells import Cells, radix_order
+from sim.radar.scan_cells import covered_cells, covered_cells_numpy
+from sim.radar.scatterers import Scatterers, sensor_state
+from sim.raycast import make_caster
+from sim.rig import truckscenes_rig
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray, name: str) -> None:
+    assert a.dtype == b.dtype and a.shape == b.shape, name
+    assert a.tobytes() == b.tobytes(), name  # signed zeros and NaN payloads included
+
+
+@numba.njit(cache=False)
+def _libm(x, y):  # pragma: no cover - compiled
+    out = np.empty((3, len(x)))
+    for i in range(len(x)):
+        out[0, i] = np.sqrt(abs(x[i]))
+        out[1, i] = np.hypot(x[i], y[i])
+        out[2, i] = np.fmod(x[i], y[i])
+    return out
+
+
+def test_numbas_sqrt_hypot_and_fmod_equal_numpys_on_large_random_arrays():
+    # the kernels take these from numba; arctan2 and arcsin stay numpy's (its SIMD loops differ in the last
+    # bit)
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-1.0, 1.0, 1_000_003) * 10.0 ** rng.uniform(-8, 3, 1_000_003)
+    y = rng.uniform(-1.0, 1.0, 1_000_003) * 10.0 ** rng.uniform(-8, 3, 1_000_003)
+    got = _libm(x, y)
+    for row, want in enumerate((np.sqrt(np.abs(x)), np.hypot(x, y), np.fmod(x, y))):
+        _same_bits(got[row], want, ("sqrt", "hypot", "fmod")[row])
+
+
+def test_radix_order_is_numpys_stable_argsort_across_the_whole_int64_range():
+    rng = np.random.default_rng(5)
+    cases = [
+        np.zeros(0, np.int64),
+        np.array([7], np.int64),
+        np.array([-5, 3, np.iinfo(np.int64).min, np.iinfo(np.int64).max, 0, 3, -5], np.int64),
+        rng.integers(np.iinfo(np.int64).min, np.iinfo(np.int64).max, 5000),
+        rng.integers(0, 40, 5000) << 41,  # many ties, one busy digit
+        np.full(100, 12345, np.int64),
+    ]
+    for keys in cases:
+        np.testing.assert_array_equal(radix_order(keys), np.argsort(keys, kind="stable"))
+
+
+def _scatterers(rng: np.random.Generator, n: int, cfg: RadarConfig) -> Scatterers:
+    # points over and beyond the FoV and range limits, on cell edges, Doppler beyond +-v_max, equal SNRs
+    r = np.concatenate([rng.uniform(0.0, cfg.max_range_m * 1.1, n - 200), np.full(200, 30.0)])
+    r[:100] = rng.integers(1, 400, 100) * cfg.range_resolution_m  # exact range-cell edges
+    az = rng.uniform(-1.3, 1.3, n)
+    el = rng.uniform(-0.4, 0.4, n)
+    az[-200:] = rng.integers(-3, 4, 200) * 0.01  # crowded cells
+    el[-200:] = 0.0
+    u = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    snr = np.where(rng.random(n) < 0.3, 2.0, 10.0 ** rng.uniform(-1.0, 4.0, n))
+    v = rng.uniform(-3.0, 3.0, n) * cfg.v_max_mps
+    v[:50] = cfg.v_max_mps  # aliasing edges: +v_max, -v_max, 0 (signed zeros of the remainder)
+    v[50:100] = -cfg.v_max_mps
+    return Scatterers(r[:, None] * u, v, snr, np.zeros(n, np.uint8), np.arange(n, dtype=np.int64))
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        RadarConfig(),
+        RadarConfig(blind_sectors_deg=((-50.0, -40.0), (10.0, 12.0)), prune_snr_db=3.0),
+    ],
+)
+def test_compiled_covered_cells_equal_the_numpy_reference_bit_for_bit(cfg):
+    scene = build(parse_scenario(read_toml_document(resolve_scenario_path("highway_convoy")), "x")).scene
+    state = sensor_state(scene.ego, truckscenes_rig().radars[0], 0.05)
+    sc = _scatterers(np.random.default_rng(11), 20000, cfg)
+    world = Scatterers(
+        sc.position_m @ state.world_R_sensor.T + state.position_m,
+        *(sc.radial_velocity_mps, sc.snr),
+        sc.origin,
+        sc.parent,
+    )
+    (keep, got), (keep_ref, want) = covered_cells(cfg, state, world), covered_cells_numpy(cfg, state, world)
+    _same_bits(keep, keep_ref, "keep")
+    assert 0 < len(keep) < len(sc)  # some rows outside the coverage or pruned
+    assert len(want) < len(keep)  # cells merge several returns
+    for name in Cells.__dataclass_fields__:
+        _same_bits(getattr(got, name), getattr(want, name), name)
+    empty = world.subset(np.zeros(0, np.int64))
+    for name in Cells.__dataclass_fields__:
+        _same_bits(
+            getattr(covered_cells(cfg, state, empty)[1], name),
+            getattr(covered_cells_numpy(cfg, state, empty)[1], name),
+            name,
+        )
+
+
+@pytest.mark.parametrize("name", ["highway_convoy", "multipath_walls"])
+@pytest.mark.parametrize("rain_mmph", [0.0, 10.0])
+def test_the_rigs_scans_through_the_compiled_stages_equal_the_numpy_references(name, rain_mmph, monkeypatch):
+    scene = build(parse_scenario(read_toml_document(resolve_scenario_path(name)), name)).scene
+    caster, rig = make_caster(scene), truckscenes_rig()
+    scans = []
+    for compiled in (True, False):
+        monkeypatch.setattr(simulate, "USE_COMPILED", compiled)
+        scans.append(
+            simulate.rig_scans(
+                scene,
+                caster,
+                rig,
+                0.1,
+                RadarConfig(),
+                lambda i, s: np.random.default_rng([2, i, s]),
+                rain_mmph,
+            )
+        )
+    assert sum(len(s) for s in scans[1]) > 1000
+    for got, want in zip(*scans, strict=True):
+        for field in simulate.RadarDetections.__dataclass_fields__:
+            a, b = getattr(got, field), getattr(want, field)
+            if isinstance(b, np.ndarray):
+                _same_bits(a, b, field)
+            else:
+                assert a == b, field
