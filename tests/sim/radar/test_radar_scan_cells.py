@@ -1,6 +1,6 @@
 """The compiled coverage and cell merge of a scan (sim.radar.scan_cells) equals its numpy reference bit for
-bit, the radix order equals numpy's stable argsort, the libm functions the kernels use equal numpy's here, and the
-whole rig's scans through the compiled stages (simulate.USE_COMPILED) equal the numpy references'."""
+bit, the radix order equals numpy's stable argsort, the libm functions the kernels use equal numpy's here,
+and the whole rig's scans through the compiled stages (simulate.USE_COMPILED) equal the numpy references'."""
 
 import numba
 import numpy as np
