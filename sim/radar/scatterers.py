@@ -20,7 +20,7 @@ each with its own direction and exact velocity, so range and Doppler stay couple
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from functools import lru_cache
 
@@ -294,7 +294,9 @@ def surface_returns(
     Rays stopped by the ego's own body are occluded and give no patch (the mounting structure's echo is
     not modelled as a detection). The patches' motion is compiled (sim.radar.kernels.patch_motion);
     `surface_returns_numpy` is its reference, equal bit for bit."""
-    return _surface_returns(scene, config, fan, state, hits, kin, rain_rate_mmph, _patch_motion_compiled)
+    return _surface_returns(scene, config, fan, [state], hits, [kin], rain_rate_mmph, _patch_motion_compiled)[
+        0
+    ]
 
 
 def surface_returns_numpy(
@@ -307,7 +309,7 @@ def surface_returns_numpy(
     rain_rate_mmph: float,
 ) -> SurfaceReturns:
     """The numpy reference of `surface_returns` (the same patches, bit for bit)."""
-    return _surface_returns(scene, config, fan, state, hits, kin, rain_rate_mmph, _patch_motion_numpy)
+    return _surface_returns(scene, config, fan, [state], hits, [kin], rain_rate_mmph, _patch_motion_numpy)[0]
 
 
 PatchMotion = Callable[[Array, Array, Array, SensorState, Kinematics], tuple[Array, Array, Array]]
@@ -338,50 +340,81 @@ def _patch_motion_compiled(
     )
 
 
+def surface_returns_rig(
+    scene: Scene,
+    config: RadarConfig,
+    fan: Fan,
+    states: Sequence[SensorState],
+    hits: RayHits,
+    kins: Sequence[Kinematics],
+    rain_rate_mmph: float,
+) -> list[SurfaceReturns]:
+    """`surface_returns` of R scans of one configuration cast together: hits (R F,) holds scan i's fan at rows
+    i F to (i + 1) F. The steps that act on each patch alone run once on all scans' hits (the same values as
+    scan by scan: elementwise), the motion scan by scan; the same patches as R calls, bit for bit."""
+    return _surface_returns(scene, config, fan, states, hits, kins, rain_rate_mmph, _patch_motion_compiled)
+
+
 def _surface_returns(
     scene: Scene,
     config: RadarConfig,
     fan: Fan,
-    state: SensorState,
+    states: Sequence[SensorState],
     hits: RayHits,
-    kin: Kinematics,
+    kins: Sequence[Kinematics],
     rain_rate_mmph: float,
     motion: PatchMotion,
-) -> SurfaceReturns:
+) -> list[SurfaceReturns]:
     own = scene.is_ego_body
     on_world = hits.hit & ~own[np.maximum(hits.object_index, 0)] if own.any() else hits.hit
-    ray = np.flatnonzero(on_world & (hits.distance_m >= config.min_range_m))
-    material = scene.hit_material(hits.object_index[ray], hits.triangle_index[ray])
+    row = np.flatnonzero(on_world & (hits.distance_m >= config.min_range_m))
+    material = scene.hit_material(hits.object_index[row], hits.triangle_index[row])
     radar_class = radar_class_of(material)
     scatters = radar_class != 0
-    ray, material, cls = ray[scatters], material[scatters], radar_class[scatters]
-    r = hits.distance_m[ray]
-    cos_inc = hits.cos_incidence[ray]
+    row, material, cls = row[scatters], material[scatters], radar_class[scatters]
+    ray = row % len(fan)  # scan row // F, fan ray row % F
+    r = hits.distance_m[row]
+    cos_inc = hits.cos_incidence[row]
     rcs = patch_rcs_m2(config, cls, cos_inc, fan.solid_angle_sr[ray] * r * r)
     gain = _pattern_gain(config)[ray]
     snr = mean_snr(config, rcs, r, None, None, 2.0 * r, rain_rate_mmph, pattern_gain=gain)
     keep = np.flatnonzero(snr >= 10.0 ** (config.prune_snr_db / 10.0))
-    ray, r, cls, cos_inc, rcs, snr = ray[keep], r[keep], cls[keep], cos_inc[keep], rcs[keep], snr[keep]
+    row, ray, r, cls, cos_inc, rcs, snr = (
+        row[keep],
+        ray[keep],
+        r[keep],
+        cls[keep],
+        cos_inc[keep],
+        rcs[keep],
+        snr[keep],
+    )
     material = material[keep]
-    obj = hits.object_index[ray]
-    position, velocity, v_r = motion(
-        r, np.take(fan.directions, ray, axis=0) @ state.world_R_sensor.T, obj, state, kin
-    )
-    return SurfaceReturns(
-        ray=ray.astype(np.int32),
-        range_m=r,
-        position_m=position,
-        velocity_mps=velocity,
-        normal=np.take(hits.normal, ray, axis=0),
-        cos_incidence=cos_inc,
-        radar_class=cls,
-        material=material,
-        object_index=obj,
-        instance_id=scene_tables(scene)[0][obj],
-        rcs_m2=rcs,
-        snr=snr,
-        radial_velocity_mps=v_r,
-    )
+    obj = hits.object_index[row]
+    cuts = np.searchsorted(row, np.arange(len(states) + 1) * len(fan))
+    out = []
+    for i, (state, kin) in enumerate(zip(states, kins, strict=True)):
+        s = slice(cuts[i], cuts[i + 1])
+        position, velocity, v_r = motion(
+            r[s], np.take(fan.directions, ray[s], axis=0) @ state.world_R_sensor.T, obj[s], state, kin
+        )
+        out.append(
+            SurfaceReturns(
+                ray=ray[s].astype(np.int32),
+                range_m=r[s],
+                position_m=position,
+                velocity_mps=velocity,
+                normal=np.take(hits.normal, row[s], axis=0),
+                cos_incidence=cos_inc[s],
+                radar_class=cls[s],
+                material=material[s],
+                object_index=obj[s],
+                instance_id=scene_tables(scene)[0][obj[s]],
+                rcs_m2=rcs[s],
+                snr=snr[s],
+                radial_velocity_mps=v_r,
+            )
+        )
+    return out
 
 
 def direct_scatterers(

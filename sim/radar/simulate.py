@@ -74,6 +74,7 @@ from sim.radar.scatterers import (
     sensor_state,
     surface_returns,
     surface_returns_numpy,
+    surface_returns_rig,
 )
 from sim.raycast.base import RayCaster, RayHits
 from sim.rig import MountedRadar, Rig
@@ -164,6 +165,7 @@ class _ScanJob:
     planes: Planes
     rng: StreamRng
     rain_rate_mmph: float
+    returns: SurfaceReturns | None = None  # the surface patches, where the rig computed them for all radars
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,8 +198,10 @@ class _Detected:
 def _scatter(job: _ScanJob) -> _Scattered:
     """Steps 2-3: surface patches, direct scatterers with range spread, the ghosts' draws and paths."""
     cfg, mp = job.config, job.config.multipath
-    patches = surface_returns if USE_COMPILED else surface_returns_numpy
-    returns = patches(job.scene, cfg, job.fan, job.state, job.hits, job.kin, job.rain_rate_mmph)
+    returns = job.returns
+    if returns is None:
+        patches = surface_returns if USE_COMPILED else surface_returns_numpy
+        returns = patches(job.scene, cfg, job.fan, job.state, job.hits, job.kin, job.rain_rate_mmph)
     direct = (direct_scatterers if USE_COMPILED else direct_scatterers_numpy)(
         cfg, job.fan, job.state, returns, job.kin
     )
@@ -419,6 +423,11 @@ def rig_scans(
     rays = rig_rays(scene, rig, frame_time_s, configs)
     hits = cast_fans(caster, rays)
     kins = kinematics_at(scene, np.array([st.scan_time_s for st in rays.states]))
+    returns: list[SurfaceReturns | None] = [None] * len(configs)
+    if USE_COMPILED and all(c == configs[0] for c in configs):  # one fan: the patches of all radars at once
+        returns = list(
+            surface_returns_rig(scene, configs[0], rays.fans[0], rays.states, hits, kins, rain_rate_mmph)
+        )
     jobs = [
         _ScanJob(
             scene,
@@ -431,6 +440,7 @@ def rig_scans(
             planes_of(scene.reflectors, cfg),
             functools.partial(rng_for, i),
             rain_rate_mmph,
+            returns[i],
         )
         for i, (radar, cfg) in enumerate(zip(rig.radars, configs, strict=True))
     ]

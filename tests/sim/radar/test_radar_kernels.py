@@ -19,8 +19,10 @@ from sim.radar.scatterers import (
     fan_of,
     surface_returns,
     surface_returns_numpy,
+    surface_returns_rig,
 )
 from sim.raycast import make_caster
+from sim.raycast.base import RayHits
 from sim.rig import truckscenes_rig
 
 CFG = RadarConfig(range_spread_max_subscatterers=6, prune_snr_db=3.0)
@@ -89,7 +91,7 @@ def test_compiled_spread_equals_numpy_on_random_patches(seed):
 @pytest.mark.parametrize("name", ["highway_convoy", "multipath_walls"])
 def test_compiled_patches_and_spread_equal_numpy_on_library_scans(name, monkeypatch):
     scene = build(parse_scenario(read_toml_document(resolve_scenario_path(name)), name)).scene
-    compared = []
+    compared, compared_patches = [], []
 
     def tilted(kin):  # every object pitching and rolling as well: the np.cross rows
         omega = kin.angular_velocity_radps + np.array([0.02, -0.03, 0.1])
@@ -103,6 +105,17 @@ def test_compiled_patches_and_spread_equal_numpy_on_library_scans(name, monkeypa
             )
         return surface_returns(scene, config, fan, state, hits, kin, rain)
 
+    def rig_patches(scene, config, fan, states, hits, kins, rain):  # all radars' patches in one pass
+        f = len(fan)
+        for tilt in (False, True):
+            ks = [tilted(k) if tilt else k for k in kins]
+            fused = surface_returns_rig(scene, config, fan, states, hits, ks, rain)
+            for i, (state, k) in enumerate(zip(states, ks, strict=True)):
+                one = RayHits(*(getattr(hits, n)[i * f : (i + 1) * f] for n in RayHits.__dataclass_fields__))
+                _assert_same_bits(fused[i], surface_returns_numpy(scene, config, fan, state, one, k, rain))
+                compared_patches.append(len(fused[i]))
+        return surface_returns_rig(scene, config, fan, states, hits, kins, rain)
+
     def spread(config, fan, state, ret, kin):
         for k in (kin, tilted(kin)):
             _assert_same_bits(
@@ -114,8 +127,10 @@ def test_compiled_patches_and_spread_equal_numpy_on_library_scans(name, monkeypa
 
     monkeypatch.setattr(simulate, "surface_returns", patches)
     monkeypatch.setattr(simulate, "direct_scatterers", spread)
+    monkeypatch.setattr(simulate, "surface_returns_rig", rig_patches)
     rig = truckscenes_rig()
     simulate.simulate_radars(
         scene, make_caster(scene), rig, 0.0, RadarConfig(), lambda i, s: np.random.default_rng([1, i, s])
     )
     assert len(compared) == len(rig.radars) and sum(compared) > 1000
+    assert len(compared_patches) == 2 * len(rig.radars) and sum(compared_patches) > 1000
