@@ -76,6 +76,21 @@ def sensor_state(ego: BodyMotion, radar: MountedRadar, scan_time_s: float) -> Se
     return SensorState(float(scan_time_s), world_T_sensor, velocity, world_T_ego)
 
 
+def sensor_states(
+    ego: BodyMotion, radars: Sequence[MountedRadar], scan_times_s: Sequence[float]
+) -> list[SensorState]:
+    """`sensor_state` of every radar at its scan time, with one ego motion call for all of them (the motion
+    is evaluated time by time: the same states, bit for bit)."""
+    t = np.array(scan_times_s, dtype=np.float64)
+    world_T_ego = ego.pose(t)
+    world_T_sensor = [world_T_ego[i] @ r.ego_T_sensor for i, r in enumerate(radars)]
+    positions = np.array([w[:3, 3] for w in world_T_sensor]).reshape(len(radars), 3)
+    velocity = ego.point_velocity_mps(positions, t)
+    return [
+        SensorState(float(t[i]), world_T_sensor[i], velocity[i], world_T_ego[i]) for i in range(len(radars))
+    ]
+
+
 @dataclass(frozen=True, eq=False)
 class Kinematics:
     """Rigid motion of every scene object at one time: centre_m (K, 3), velocity_mps (K, 3) of the body

@@ -72,6 +72,7 @@ from sim.radar.scatterers import (
     kinematics_at,
     scene_tables,
     sensor_state,
+    sensor_states,
     surface_returns,
     surface_returns_numpy,
     surface_returns_rig,
@@ -388,7 +389,11 @@ class RigRays:
 
 def rig_rays(scene: Scene, rig: Rig, frame_time_s: float, configs: Sequence[RadarConfig]) -> RigRays:
     """The ray fans of every radar of the rig at its scan time closest to the frame time."""
-    states = [sensor_state(scene.ego, r, scan_time_for(r, frame_time_s)) for r in rig.radars]
+    times = [scan_time_for(r, frame_time_s) for r in rig.radars]
+    if USE_COMPILED:  # one ego motion call for the rig
+        states = sensor_states(scene.ego, rig.radars, times)
+    else:
+        states = [sensor_state(scene.ego, r, t) for r, t in zip(rig.radars, times, strict=True)]
     fans = [fan_of(c) for c in configs]
     rays = [fan_rays(f, s) for f, s in zip(fans, states, strict=True)]
     bounds = np.cumsum([0] + [len(f) for f in fans])

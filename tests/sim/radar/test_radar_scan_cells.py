@@ -11,7 +11,7 @@ from scenarios.spec import parse_scenario, read_toml_document, resolve_scenario_
 from sim.radar import RadarConfig, simulate
 from sim.radar.cells import Cells, radix_order
 from sim.radar.scan_cells import covered_cells, covered_cells_numpy
-from sim.radar.scatterers import Scatterers, sensor_state
+from sim.radar.scatterers import Scatterers, sensor_state, sensor_states
 from sim.raycast import make_caster
 from sim.rig import truckscenes_rig
 
@@ -131,3 +131,16 @@ def test_the_rigs_scans_through_the_compiled_stages_equal_the_numpy_references(n
                 _same_bits(a, b, field)
             else:
                 assert a == b, field
+
+
+@pytest.mark.parametrize("name", ["highway_convoy", "urban_intersection"])
+def test_the_rigs_sensor_states_from_one_motion_call_equal_each_radars_own(name):
+    ego = build(parse_scenario(read_toml_document(resolve_scenario_path(name)), name)).scene.ego
+    radars = truckscenes_rig().radars
+    times = [0.013 * i + 0.4 for i in range(len(radars))]  # a different scan time per radar
+    for got, radar, t in zip(sensor_states(ego, radars, times), radars, times, strict=True):
+        want = sensor_state(ego, radar, t)
+        assert got.scan_time_s == want.scan_time_s
+        for field in ("world_T_sensor", "velocity_mps", "world_T_ego"):
+            _same_bits(getattr(got, field), getattr(want, field), field)
+    assert np.linalg.norm(sensor_state(ego, radars[0], 0.4).velocity_mps) > 1.0  # a moving ego
