@@ -8,6 +8,7 @@ import pytest
 
 from scenarios.build import build
 from scenarios.spec import parse_scenario, read_toml_document, resolve_scenario_path
+from sim.motion import RigidMotion
 from sim.radar import RadarConfig, simulate
 from sim.radar.cells import Cells, radix_order
 from sim.radar.scan_cells import covered_cells, covered_cells_numpy
@@ -133,9 +134,14 @@ def test_the_rigs_scans_through_the_compiled_stages_equal_the_numpy_references(n
                 assert a == b, field
 
 
-@pytest.mark.parametrize("name", ["highway_convoy", "urban_intersection"])
-def test_the_rigs_sensor_states_from_one_motion_call_equal_each_radars_own(name):
-    ego = build(parse_scenario(read_toml_document(resolve_scenario_path(name)), name)).scene.ego
+@pytest.mark.parametrize(
+    "ego",
+    [
+        build(parse_scenario(read_toml_document(resolve_scenario_path("highway_convoy")), "c")).scene.ego,
+        RigidMotion((3.0, -2.0, 0.0), 0.3, (15.0, 0.0, 0.0), 0.2, -1.0),  # turning and braking
+    ],
+)
+def test_the_rigs_sensor_states_from_one_motion_call_equal_each_radars_own(ego):
     radars = truckscenes_rig().radars
     times = [0.013 * i + 0.4 for i in range(len(radars))]  # a different scan time per radar
     for got, radar, t in zip(sensor_states(ego, radars, times), radars, times, strict=True):
@@ -143,4 +149,4 @@ def test_the_rigs_sensor_states_from_one_motion_call_equal_each_radars_own(name)
         assert got.scan_time_s == want.scan_time_s
         for field in ("world_T_sensor", "velocity_mps", "world_T_ego"):
             _same_bits(getattr(got, field), getattr(want, field), field)
-    assert np.linalg.norm(sensor_state(ego, radars[0], 0.4).velocity_mps) > 1.0  # a moving ego
+        assert np.linalg.norm(want.velocity_mps) > 1.0  # a moving ego
