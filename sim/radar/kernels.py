@@ -182,3 +182,49 @@ def patch_motion(
             dv[c] = velocity[i, c] - sensor_velocity_mps[c]
         v_r[i] = _dot3(dv, u[i])
     return position, velocity, v_r
+
+
+@numba.njit(cache=True, nogil=True)
+def report_rows(
+    chosen: Array,
+    range_m: Array,
+    radial_velocity_mps: Array,
+    azimuth_rad: Array,
+    elevation_rad: Array,
+    instance_id: Array,
+    category: Array,
+    velocity_mps: Array,
+    origin: Array,
+    source_instance: Array,
+    position_m: Array,
+    noise_origin: int,
+) -> tuple[Array, Array, Array, Array, Array, Array, Array, Array]:  # pragma: no cover - compiled; checked
+    """The reported rows `chosen` (K,) of D detections followed by noise alarms (rows >= D): positions r u and
+    vrel v u (K, 3) with u = directions_of(az, el) (numba's sin and cos are numpy's here, see the tests), and
+    the truth gathered from the detections' arrays (D,) / (D, 3), the noise rows' fill values (instance,
+    category, source 0, velocity 0, origin `noise_origin`, position NaN) where they come from an alarm."""
+    k, d = len(chosen), len(instance_id)
+    points = np.empty((k, 3))
+    vrel = np.empty((k, 3))
+    inst = np.zeros(k, dtype=np.int32)
+    cat = np.zeros(k, dtype=np.uint8)
+    vel = np.zeros((k, 3))
+    orig = np.full(k, noise_origin, dtype=np.uint8)
+    src = np.zeros(k, dtype=np.int32)
+    pos = np.full((k, 3), np.nan)
+    for j in range(k):
+        i = chosen[j]
+        ce = np.cos(elevation_rad[i])
+        u = (ce * np.cos(azimuth_rad[i]), ce * np.sin(azimuth_rad[i]), np.sin(elevation_rad[i]))
+        for c in range(3):
+            points[j, c] = range_m[i] * u[c]
+            vrel[j, c] = radial_velocity_mps[i] * u[c]
+        if i < d:
+            inst[j] = instance_id[i]
+            cat[j] = category[i]
+            orig[j] = origin[i]
+            src[j] = source_instance[i]
+            for c in range(3):
+                vel[j, c] = velocity_mps[i, c]
+                pos[j, c] = position_m[i, c]
+    return points, vrel, inst, cat, vel, orig, src, pos

@@ -43,10 +43,11 @@ import numpy as np
 
 from dogflow.errors import InputError
 from dogflow.frame import RadarOrigin, RadarScan, RadarTruth
+from sim.radar import kernels
 from sim.radar.cells import Cells, local_maxima, local_maxima_numpy
 from sim.radar.config import RadarConfig
 from sim.radar.detection import FalseAlarms, detect_cells, false_alarms, rain_clutter, reported_rcs_dbsm
-from sim.radar.measurement import directions_of, measure
+from sim.radar.measurement import Measured, directions_of, measure
 from sim.radar.multipath import (
     GhostCandidates,
     InterferenceCandidates,
@@ -292,7 +293,6 @@ def _report(job: _ScanJob, det: _Detected, interference_clear: Array) -> RadarDe
     shift, corrupted = interference_of(cfg, det.interference, interference_clear, det.radial_velocity_mps)
     origin, instance, category = _labels(job.scene, det, corrupted)
     fa = _noise(job)
-    nf = len(fa)
     cells, hit = det.cells, det.hit
     r_all = np.concatenate([cells.range_m[hit], fa.range_m])
     az_all = np.concatenate([cells.azimuth_rad[hit], fa.azimuth_rad])
@@ -301,30 +301,66 @@ def _report(job: _ScanJob, det: _Detected, interference_clear: Array) -> RadarDe
     snr_all = np.concatenate([det.measured_snr, fa.measured_snr])
     meas = measure(cfg, r_all, az_all, el_all, v_all, snr_all, job.rng(STREAM_MEASUREMENT))
     chosen = _strongest(snr_all, cfg.max_detections)
-    u = directions_of(meas.azimuth_rad[chosen], meas.elevation_rad[chosen])
     r, v = meas.range_m[chosen], meas.radial_velocity_mps[chosen]
     az, el = meas.azimuth_rad[chosen], meas.elevation_rad[chosen]
     snr = snr_all[chosen]
-    zi = np.zeros(nf, np.int32)
+    rows = (_report_rows if USE_COMPILED else _report_rows_numpy)(
+        chosen, meas, det, origin, instance, category
+    )
     return RadarDetections(
-        name=job.radar.name,
-        scan_time_s=job.state.scan_time_s,
-        world_T_sensor=job.state.world_T_sensor,
-        ego_T_sensor=job.radar.ego_T_sensor,
-        points_m=r[:, None] * u,
-        vrel_mps=v[:, None] * u,
-        rcs_dbsm=reported_rcs_dbsm(cfg, snr, r, az, el).astype(np.float32),
-        snr_db=10.0 * np.log10(snr),
-        range_m=r,
-        azimuth_rad=az,
-        elevation_rad=el,
-        radial_velocity_mps=v,
-        instance_id=np.concatenate([instance, zi])[chosen],
-        category=np.concatenate([category, np.zeros(nf, np.uint8)])[chosen],
-        velocity_mps=np.take(np.concatenate([det.velocity_mps, np.zeros((nf, 3))]), chosen, axis=0),
-        origin=np.concatenate([origin, np.full(nf, RadarOrigin.NOISE, np.uint8)])[chosen],
-        source_instance=np.concatenate([det.source, zi])[chosen].astype(np.int32),
-        true_position_m=np.take(np.concatenate([det.position_m, np.full((nf, 3), np.nan)]), chosen, axis=0),
+        job.radar.name,
+        job.state.scan_time_s,
+        job.state.world_T_sensor,
+        job.radar.ego_T_sensor,
+        rows[0],
+        rows[1],
+        reported_rcs_dbsm(cfg, snr, r, az, el).astype(np.float32),
+        10.0 * np.log10(snr),
+        r,
+        az,
+        el,
+        v,
+        *rows[2:],
+    )
+
+
+def _report_rows(
+    chosen: Array, meas: Measured, det: _Detected, origin: Array, instance: Array, category: Array
+) -> tuple[Array, ...]:
+    """points_m, vrel_mps and the truth (instance, category, velocity, origin, source instance, position) of
+    the reported rows `chosen` of the detections and then the noise alarms, in one compiled pass."""
+    return kernels.report_rows(
+        chosen,
+        meas.range_m,
+        meas.radial_velocity_mps,
+        meas.azimuth_rad,
+        meas.elevation_rad,
+        instance,
+        category,
+        det.velocity_mps,
+        origin,
+        det.source,
+        det.position_m,
+        int(RadarOrigin.NOISE),
+    )
+
+
+def _report_rows_numpy(
+    chosen: Array, meas: Measured, det: _Detected, origin: Array, instance: Array, category: Array
+) -> tuple[Array, ...]:
+    """The numpy reference of `_report_rows`."""
+    nf = len(meas.range_m) - len(instance)
+    u = directions_of(meas.azimuth_rad[chosen], meas.elevation_rad[chosen])
+    zi = np.zeros(nf, np.int32)
+    return (
+        meas.range_m[chosen][:, None] * u,
+        meas.radial_velocity_mps[chosen][:, None] * u,
+        np.concatenate([instance, zi])[chosen],
+        np.concatenate([category, np.zeros(nf, np.uint8)])[chosen],
+        np.take(np.concatenate([det.velocity_mps, np.zeros((nf, 3))]), chosen, axis=0),
+        np.concatenate([origin, np.full(nf, RadarOrigin.NOISE, np.uint8)])[chosen],
+        np.concatenate([det.source, zi])[chosen].astype(np.int32),
+        np.take(np.concatenate([det.position_m, np.full((nf, 3), np.nan)]), chosen, axis=0),
     )
 
 

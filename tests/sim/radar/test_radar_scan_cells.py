@@ -24,23 +24,26 @@ def _same_bits(a: np.ndarray, b: np.ndarray, name: str) -> None:
 
 @numba.njit(cache=False)
 def _libm(x, y):  # pragma: no cover - compiled
-    out = np.empty((3, len(x)))
+    out = np.empty((5, len(x)))
     for i in range(len(x)):
         out[0, i] = np.sqrt(abs(x[i]))
         out[1, i] = np.hypot(x[i], y[i])
         out[2, i] = np.fmod(x[i], y[i])
+        out[3, i] = np.sin(x[i])
+        out[4, i] = np.cos(x[i])
     return out
 
 
-def test_numbas_sqrt_hypot_and_fmod_equal_numpys_on_large_random_arrays():
+def test_numbas_sqrt_hypot_fmod_sin_and_cos_equal_numpys_on_large_random_arrays():
     # the kernels take these from numba; arctan2 and arcsin stay numpy's (its SIMD loops differ in the last
     # bit)
     rng = np.random.default_rng(3)
-    x = rng.uniform(-1.0, 1.0, 1_000_003) * 10.0 ** rng.uniform(-8, 3, 1_000_003)
+    x = rng.uniform(-1.0, 1.0, 1_000_003) * 10.0 ** rng.uniform(-8, 3, 1_000_003)  # angles to +-1000 rad
     y = rng.uniform(-1.0, 1.0, 1_000_003) * 10.0 ** rng.uniform(-8, 3, 1_000_003)
     got = _libm(x, y)
-    for row, want in enumerate((np.sqrt(np.abs(x)), np.hypot(x, y), np.fmod(x, y))):
-        _same_bits(got[row], want, ("sqrt", "hypot", "fmod")[row])
+    wanted = (np.sqrt(np.abs(x)), np.hypot(x, y), np.fmod(x, y), np.sin(x), np.cos(x))
+    for row, want in enumerate(wanted):
+        _same_bits(got[row], want, ("sqrt", "hypot", "fmod", "sin", "cos")[row])
 
 
 def test_radix_order_is_numpys_stable_argsort_across_the_whole_int64_range():
