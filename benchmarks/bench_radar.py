@@ -52,7 +52,13 @@ PARTS: dict[str, tuple[str, ...]] = {
     # part -> the names in sim.radar.simulate whose calls it covers (names absent in a version are skipped)
     "ray generation": ("rig_rays",),
     "cast": ("cast_fans",),
-    "scatterers": ("kinematics_at", "surface_returns", "direct_scatterers", "planes_of"),
+    "scatterers": (
+        "kinematics_at",
+        "surface_returns",
+        "surface_returns_rig",
+        "direct_scatterers",
+        "planes_of",
+    ),
     "multipath": (
         "ghosts",
         "ghost_candidates",
@@ -62,9 +68,17 @@ PARTS: dict[str, tuple[str, ...]] = {
         "interference_of",
     ),
     "occlusion casts": ("cast_legs",),
-    "detection/CFAR": ("geometry_of", "in_coverage", "alias", "merge", "detect_cells", "local_maxima"),
+    "detection/CFAR": (
+        "geometry_of",
+        "in_coverage",
+        "alias",
+        "merge",
+        "covered_cells",
+        "detect_cells",
+        "local_maxima",
+    ),
     "clutter": ("false_alarms", "rain_clutter"),
-    "measurement": ("measure", "reported_rcs_dbsm", "directions_of"),
+    "measurement": ("measure", "reported_rcs_dbsm", "directions_of", "_report_rows"),
     "storage": ("fuse", "_as_reported"),
 }
 STREAMS = "random streams"  # seeding the generators of every radar and model (rng_for), outside the parts
