@@ -13,9 +13,13 @@ Pipeline of one scan (each step a pure function of arrays, see its module):
  7. interference on direct detections of actors (multipath.interference);
  8. SNR-dependent measurement noise, Doppler aliasing of the noisy value (measurement.measure);
  9. the `max_detections` strongest are kept; positions, vrel = v_r u in the radar frame, reported RCS.
-Steps 2-9 run for every radar in three phases (`_scatter`: 2-3, `_detect`: 4-6, `_report`: 7-9), so that the
-occlusion tests of the image paths (ghosts after the first phase, interference after the second) are one
-ray-cast each for all radars of the frame (multipath.cast_legs).
+USE_COMPILED (default True) runs the bookkeeping of steps 2-9 in compiled passes (the surface patches of all
+radars of one configuration in one pass, the coverage and cell merge, the reported rows: numba, numpy's own
+transcendental functions between the passes); False runs every stage's numpy reference, the same bits
+(tests/sim/radar/test_radar_scan_cells.py). Steps 2-9 run for every radar in three phases (`_scatter`:
+2-3, `_detect`: 4-6, `_report`: 7-9), so that the occlusion tests of the image paths (ghosts after the first
+phase, interference after the second) are one ray-cast each for all radars of the frame
+(multipath.cast_legs).
 
 Timing: radar i scans at t = phase_s + n / rate_hz; a frame uses each radar's scan closest to the frame time.
 The scan is instantaneous at that time. Fused detections are moved into the ego frame at the frame time with
@@ -304,23 +308,29 @@ def _report(job: _ScanJob, det: _Detected, interference_clear: Array) -> RadarDe
     r, v = meas.range_m[chosen], meas.radial_velocity_mps[chosen]
     az, el = meas.azimuth_rad[chosen], meas.elevation_rad[chosen]
     snr = snr_all[chosen]
-    rows = (_report_rows if USE_COMPILED else _report_rows_numpy)(
+    rows = _report_rows if USE_COMPILED else _report_rows_numpy
+    points, vrel, instance_id, category_id, velocity, origin_id, source, position = rows(
         chosen, meas, det, origin, instance, category
     )
     return RadarDetections(
-        job.radar.name,
-        job.state.scan_time_s,
-        job.state.world_T_sensor,
-        job.radar.ego_T_sensor,
-        rows[0],
-        rows[1],
-        reported_rcs_dbsm(cfg, snr, r, az, el).astype(np.float32),
-        10.0 * np.log10(snr),
-        r,
-        az,
-        el,
-        v,
-        *rows[2:],
+        name=job.radar.name,
+        scan_time_s=job.state.scan_time_s,
+        world_T_sensor=job.state.world_T_sensor,
+        ego_T_sensor=job.radar.ego_T_sensor,
+        points_m=points,
+        vrel_mps=vrel,
+        rcs_dbsm=reported_rcs_dbsm(cfg, snr, r, az, el).astype(np.float32),
+        snr_db=10.0 * np.log10(snr),
+        range_m=r,
+        azimuth_rad=az,
+        elevation_rad=el,
+        radial_velocity_mps=v,
+        instance_id=instance_id,
+        category=category_id,
+        velocity_mps=velocity,
+        origin=origin_id,
+        source_instance=source,
+        true_position_m=position,
     )
 
 
