@@ -97,14 +97,6 @@ def test_compiled_patches_and_spread_equal_numpy_on_library_scans(name, monkeypa
         omega = kin.angular_velocity_radps + np.array([0.02, -0.03, 0.1])
         return Kinematics(kin.centre_m, kin.velocity_mps, omega)
 
-    def patches(scene, config, fan, state, hits, kin, rain):
-        for k in (kin, tilted(kin)):
-            _assert_same_bits(
-                surface_returns(scene, config, fan, state, hits, k, rain),
-                surface_returns_numpy(scene, config, fan, state, hits, k, rain),
-            )
-        return surface_returns(scene, config, fan, state, hits, kin, rain)
-
     def rig_patches(scene, config, fan, states, hits, kins, rain):  # all radars' patches in one pass
         f = len(fan)
         for tilt in (False, True):
@@ -112,7 +104,9 @@ def test_compiled_patches_and_spread_equal_numpy_on_library_scans(name, monkeypa
             fused = surface_returns_rig(scene, config, fan, states, hits, ks, rain)
             for i, (state, k) in enumerate(zip(states, ks, strict=True)):
                 one = RayHits(*(getattr(hits, n)[i * f : (i + 1) * f] for n in RayHits.__dataclass_fields__))
-                _assert_same_bits(fused[i], surface_returns_numpy(scene, config, fan, state, one, k, rain))
+                want = surface_returns_numpy(scene, config, fan, state, one, k, rain)
+                _assert_same_bits(fused[i], want)
+                _assert_same_bits(surface_returns(scene, config, fan, state, one, k, rain), want)  # one scan
                 compared_patches.append(len(fused[i]))
         return surface_returns_rig(scene, config, fan, states, hits, kins, rain)
 
@@ -125,7 +119,6 @@ def test_compiled_patches_and_spread_equal_numpy_on_library_scans(name, monkeypa
         compared.append(len(ret))
         return direct_scatterers(config, fan, state, ret, kin)
 
-    monkeypatch.setattr(simulate, "surface_returns", patches)
     monkeypatch.setattr(simulate, "direct_scatterers", spread)
     monkeypatch.setattr(simulate, "surface_returns_rig", rig_patches)
     rig = truckscenes_rig()

@@ -99,13 +99,15 @@ def test_compiled_covered_cells_equal_the_numpy_reference_bit_for_bit(cfg):
     assert len(want) < len(keep)  # cells merge several returns
     for name in Cells.__dataclass_fields__:
         _same_bits(getattr(got, name), getattr(want, name), name)
-    empty = world.subset(np.zeros(0, np.int64))
-    for name in Cells.__dataclass_fields__:
-        _same_bits(
-            getattr(covered_cells(cfg, state, empty)[1], name),
-            getattr(covered_cells_numpy(cfg, state, empty)[1], name),
-            name,
-        )
+    none = world.subset(np.zeros(0, np.int64))
+    beyond = world.subset(np.flatnonzero(np.linalg.norm(sc.position_m, axis=1) > cfg.max_range_m))
+    for sub in (none, beyond):  # no scatterers; scatterers but none covered
+        (keep, got), (keep_ref, want) = covered_cells(cfg, state, sub), covered_cells_numpy(cfg, state, sub)
+        _same_bits(keep, keep_ref, "keep")
+        assert len(want) == 0
+        for name in Cells.__dataclass_fields__:
+            _same_bits(getattr(got, name), getattr(want, name), name)
+    assert len(beyond) > 100
 
 
 @pytest.mark.parametrize("name", ["highway_convoy", "multipath_walls"])
