@@ -173,6 +173,24 @@ def _coverage_kernel(
     return keep[:m].copy(), v_meas[:m].copy()
 
 
+AZIMUTH_EDGE = 1e-9
+"""Distance to a cell edge (in cells) beyond which `_azimuth_cell` trusts sqrt(x^2 + y^2) for hypot(x, y): the
+two differ by a few ulp (relative 1e-15, 5e-14 cells at the |sin(az)| / d_sin <= 50 of a unit vector)."""
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _azimuth_cell(x: float, y: float, d_sin: float) -> np.int64:  # pragma: no cover - compiled; checked
+    # floor(sin_az / d_sin), sin_az = y / max(hypot(x, y), 1e-300) as `cells._merge` computes it; libm's
+    # hypot is slow, so the cheap quotient decides wherever it is farther than AZIMUTH_EDGE from an edge
+    xy = x * x + y * y
+    if xy > 1e-200:
+        q = (y / np.sqrt(xy)) / d_sin
+        cell = np.floor(q)
+        if q - cell > AZIMUTH_EDGE and cell + 1.0 - q > AZIMUTH_EDGE:
+            return np.int64(cell)
+    return np.int64(np.floor((y / max(np.hypot(x, y), 1e-300)) / d_sin))
+
+
 @numba.njit(cache=True, nogil=True)
 def _merge_kernel(
     keep: Array,
@@ -193,9 +211,8 @@ def _merge_kernel(
     key = np.empty(n, dtype=np.int64)
     for j in range(n):
         i = keep[j]
-        sin_az = u[i, 1] / max(np.hypot(u[i, 0], u[i, 1]), 1e-300)
         i_r = np.int64(np.floor(range_m[i] / d_r))
-        i_a = np.int64(np.floor(sin_az / d_sin))
+        i_a = _azimuth_cell(u[i, 0], u[i, 1], d_sin)
         i_e = np.int64(np.floor(elevation[i] / d_el))  # arcsin(clip(u_z)) of the kept row, as merge's
         i_v = np.int64(np.floor((v_meas[j] + v_max) / d_v))
         if i_v < 0:

@@ -11,7 +11,7 @@ from scenarios.spec import parse_scenario, read_toml_document, resolve_scenario_
 from sim.motion import RigidMotion
 from sim.radar import RadarConfig, simulate
 from sim.radar.cells import Cells, radix_order
-from sim.radar.scan_cells import covered_cells, covered_cells_numpy
+from sim.radar.scan_cells import AZIMUTH_EDGE, covered_cells, covered_cells_numpy
 from sim.radar.scatterers import Scatterers, sensor_state, sensor_states
 from sim.raycast import make_caster
 from sim.rig import truckscenes_rig
@@ -68,6 +68,7 @@ def _scatterers(rng: np.random.Generator, n: int, cfg: RadarConfig) -> Scatterer
     el = rng.uniform(-0.4, 0.4, n)
     az[-200:] = rng.integers(-3, 4, 200) * 0.01  # crowded cells
     el[-200:] = 0.0
+    az[100:300] = np.arcsin(rng.integers(-40, 41, 200) * np.deg2rad(cfg.azimuth_resolution_deg))  # az edges
     u = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     snr = np.where(rng.random(n) < 0.3, 2.0, 10.0 ** rng.uniform(-1.0, 4.0, n))
     v = rng.uniform(-3.0, 3.0, n) * cfg.v_max_mps
@@ -99,6 +100,9 @@ def test_compiled_covered_cells_equal_the_numpy_reference_bit_for_bit(cfg):
     assert len(want) < len(keep)  # cells merge several returns
     for name in Cells.__dataclass_fields__:
         _same_bits(getattr(got, name), getattr(want, name), name)
+    u = state.to_sensor(world.position_m)[keep]
+    q = u[:, 1] / np.hypot(u[:, 0], u[:, 1]) / np.deg2rad(cfg.azimuth_resolution_deg)
+    assert np.count_nonzero(np.abs(q - np.round(q)) < AZIMUTH_EDGE) > 50  # the exact hypot path taken
     none = world.subset(np.zeros(0, np.int64))
     beyond = world.subset(np.flatnonzero(np.linalg.norm(sc.position_m, axis=1) > cfg.max_range_m))
     for sub in (none, beyond):  # no scatterers; scatterers but none covered
