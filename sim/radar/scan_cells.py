@@ -7,7 +7,10 @@ operations in the same order (products rounded one by one, the squared range sum
 numpy's remainder, np.deg2rad / np.rad2deg as their multiplications), and leaves the transcendental functions
 whose numba versions differ from numpy's in the last bit (arctan2, arcsin: numpy's SIMD loops) to numpy, on
 whole arrays between the passes. sqrt and hypot are correctly rounded or libm's in both, the same bits
-(tests/sim/radar/test_radar_scan_cells.py checks them on this machine). The result is equal bit for bit.
+(tests/sim/radar/test_radar_scan_cells.py checks them on this machine). One shortcut: the azimuth cell
+floor(y / hypot(x, y) / d_sin) takes sqrt(x^2 + y^2) for the slow hypot wherever the quotient lies farther
+than AZIMUTH_EDGE from a cell edge (the two differ by a few ulp), so the cells are the same. The result is
+equal bit for bit.
 """
 
 from __future__ import annotations
