@@ -1,7 +1,7 @@
 """Radar simulation vs the raw ray cast of the same rays, part by part, in one run.
 
     PYTHONPATH=. .venv/bin/python benchmarks/bench_radar.py [--frames 8] [--scenario highway_guardrails]
-        [--rain-mmph 10] [--actors 1,10,50,200]
+        [--rain-mmph 10] [--actors 1,10,50,200] [--calls]
 
 Reference (the denominator of every ratio): one Embree scene holding the static world and every object
 placed at the frame time, built once and cast once before timing (warm), then cast with exactly the rays
@@ -18,7 +18,8 @@ for a core, CPU time the work. Both the radars' casts (< 40 k rays) and the refe
 Parts are measured by wrapping the stage functions that `sim.radar.simulate` calls (exclusive time: a part
 nested in another counts in the outer one). The occlusion casts of the multipath legs (`cast_legs`) are a
 part of their own, and so is the seeding of the random streams (`rng_for`, seeded as the Simulator seeds
-them) where no stage holds it. Compare the ratios of one run. Never asserts a time.
+them) where no stage holds it. Compare the ratios of one run. Never asserts a time. `--calls` prints instead
+the calls into C (numpy) of one frame of the six radars by part.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import copy
 import dataclasses
 import functools
 import statistics
+import sys
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -206,6 +208,39 @@ def with_actors(spec_path: str, n: int) -> Scene:
     return build(spec, allow_large=True).scene
 
 
+def count_calls(scene: Scene, rig: Rig, config: RadarConfig) -> dict[str, int]:
+    """Calls into C (numpy functions and methods, builtins) of one frame of the rig, by part (the part whose
+    stage function is running; "other" outside them), counted by a profile hook after a warm-up frame."""
+    caster, counts = make_caster(scene), collections.Counter[str]()
+    current: list[str] = []
+
+    def enter(part: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def counted(*a: Any, **kw: Any) -> Any:
+            current.append(part)
+            try:
+                return fn(*a, **kw)
+            finally:
+                current.pop()
+
+        return counted
+
+    def hook(frame: Any, event: str, arg: Any) -> None:
+        if event == "c_call":
+            counts[current[-1] if current else "other"] += 1
+
+    timer = PartTimer()
+    timer.wrap = enter  # type: ignore[method-assign]  # the same stage functions, counted instead of timed
+    with timer.installed():
+        for k in range(2):
+            rng_for = functools.partial(frame_rng, k)
+            sys.setprofile(hook if k == 1 else None)
+            try:
+                simulate_radars(scene, caster, rig, 0.1 * k, config, rng_for, 0.0)
+            finally:
+                sys.setprofile(None)
+    return dict(counts)
+
+
 def print_parts(title: str, result: dict[str, float]) -> None:
     raw = result["raw cast"]
     print(f"\n{title}: {result['rays']:.0f} rays, raw cast {raw:.2f} ms")
@@ -221,6 +256,7 @@ def main() -> None:
     parser.add_argument("--scenario", default="highway_guardrails", help="library scenario or TOML file")
     parser.add_argument("--rain-mmph", type=float, default=10.0, help="rain rate of the rain rows")
     parser.add_argument("--actors", default="1,10,50,200", help="actor counts of the sweep ('' for none)")
+    parser.add_argument("--calls", action="store_true", help="only count the C calls of one frame, by part")
     args = parser.parse_args()
 
     spec_scene = build(
@@ -233,6 +269,12 @@ def main() -> None:
     print(
         f"scene: {args.scenario}, {len(scene.actor_indices)} actors; {args.frames} frames after {args.warmup}"
     )
+    if args.calls:
+        calls = count_calls(scene, rig, config)
+        print(f"six radars, clear: {sum(calls.values())} calls into C per frame")
+        for name, n in sorted(calls.items(), key=lambda kv: -kv[1]):
+            print(f"  {name:<16} {n:7d}")
+        return
     six_clear = run_frames(scene, rig, config, 0.0, args.frames, args.warmup)
     for title, r, rain in (
         (f"one radar ({one.radars[0].name}), clear", one, 0.0),
