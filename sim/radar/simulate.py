@@ -13,9 +13,13 @@ Pipeline of one scan (each step a pure function of arrays, see its module):
  7. interference on direct detections of actors (multipath.interference);
  8. SNR-dependent measurement noise, Doppler aliasing of the noisy value (measurement.measure);
  9. the `max_detections` strongest are kept; positions, vrel = v_r u in the radar frame, reported RCS.
-Steps 2-9 run for every radar in three phases (`_scatter`: 2-3, `_detect`: 4-6, `_report`: 7-9), so that the
-occlusion tests of the image paths (ghosts after the first phase, interference after the second) are one
-ray-cast each for all radars of the frame (multipath.cast_legs).
+USE_COMPILED (default True) runs the bookkeeping of steps 2-9 in compiled passes (the surface patches of all
+radars of one configuration in one pass, the coverage and cell merge, the reported rows: numba, numpy's own
+transcendental functions between the passes); False runs every stage's numpy reference, the same bits
+(tests/sim/radar/test_radar_scan_cells.py). Steps 2-9 run for every radar in three phases (`_scatter`:
+2-3, `_detect`: 4-6, `_report`: 7-9), so that the occlusion tests of the image paths (ghosts after the first
+phase, interference after the second) are one ray-cast each for all radars of the frame
+(multipath.cast_legs).
 
 Timing: radar i scans at t = phase_s + n / rate_hz; a frame uses each radar's scan closest to the frame time.
 The scan is instantaneous at that time. Fused detections are moved into the ego frame at the frame time with
@@ -43,10 +47,11 @@ import numpy as np
 
 from dogflow.errors import InputError
 from dogflow.frame import RadarOrigin, RadarScan, RadarTruth
-from sim.radar.cells import Cells, local_maxima, merge
+from sim.radar import kernels
+from sim.radar.cells import Cells, local_maxima, local_maxima_numpy
 from sim.radar.config import RadarConfig
 from sim.radar.detection import FalseAlarms, detect_cells, false_alarms, rain_clutter, reported_rcs_dbsm
-from sim.radar.measurement import alias, directions_of, geometry_of, in_coverage, measure
+from sim.radar.measurement import Measured, directions_of, measure
 from sim.radar.multipath import (
     GhostCandidates,
     InterferenceCandidates,
@@ -58,6 +63,7 @@ from sim.radar.multipath import (
     interference_of,
     planes_of,
 )
+from sim.radar.scan_cells import covered_cells, covered_cells_numpy
 from sim.radar.scatterers import (
     Fan,
     Kinematics,
@@ -65,12 +71,16 @@ from sim.radar.scatterers import (
     SensorState,
     SurfaceReturns,
     direct_scatterers,
+    direct_scatterers_numpy,
     fan_of,
     fan_rays,
     kinematics_at,
     scene_tables,
     sensor_state,
+    sensor_states,
     surface_returns,
+    surface_returns_numpy,
+    surface_returns_rig,
 )
 from sim.raycast.base import RayCaster, RayHits
 from sim.rig import MountedRadar, Rig
@@ -78,6 +88,9 @@ from sim.scene import Scene
 from sim.weather import radar_specific_attenuation_db_per_km
 
 Array = np.ndarray
+
+USE_COMPILED = True
+"""The compiled passes of a scan (numba); False runs every stage's numpy reference, the same bits."""
 
 STREAM_GHOSTS = 0
 STREAM_DETECTION = 1
@@ -158,6 +171,7 @@ class _ScanJob:
     planes: Planes
     rng: StreamRng
     rain_rate_mmph: float
+    returns: SurfaceReturns | None = None  # the surface patches, where the rig computed them for all radars
 
 
 @dataclass(frozen=True, eq=False)
@@ -190,8 +204,13 @@ class _Detected:
 def _scatter(job: _ScanJob) -> _Scattered:
     """Steps 2-3: surface patches, direct scatterers with range spread, the ghosts' draws and paths."""
     cfg, mp = job.config, job.config.multipath
-    returns = surface_returns(job.scene, cfg, job.fan, job.state, job.hits, job.kin, job.rain_rate_mmph)
-    direct = direct_scatterers(cfg, job.fan, job.state, returns, job.kin)
+    returns = job.returns
+    if returns is None:
+        patches = surface_returns if USE_COMPILED else surface_returns_numpy
+        returns = patches(job.scene, cfg, job.fan, job.state, job.hits, job.kin, job.rain_rate_mmph)
+    direct = (direct_scatterers if USE_COMPILED else direct_scatterers_numpy)(
+        cfg, job.fan, job.state, returns, job.kin
+    )
     candidates = None
     if len(job.planes) or mp.double_bounce_probability or mp.underbody_probability:
         rng = job.rng(STREAM_GHOSTS)
@@ -209,14 +228,12 @@ def _detect(job: _ScanJob, scattered: _Scattered, ghost_clear: Array) -> _Detect
             ghosts_of(cfg, job.state, ret, job.planes, scattered.ghosts, ghost_clear, job.rain_rate_mmph)
         )
     sc = Scatterers.concat(parts)
-    g = geometry_of(job.state.to_sensor(sc.position_m))
-    keep = np.flatnonzero(in_coverage(cfg, g) & (sc.snr >= 10.0 ** (cfg.prune_snr_db / 10.0)))
-    v_meas = alias(sc.radial_velocity_mps[keep], cfg.v_max_mps)
-    cells = merge(cfg, g.range_m[keep], np.take(g.direction, keep, axis=0), v_meas, sc.snr[keep])
+    keep, cells = (covered_cells if USE_COMPILED else covered_cells_numpy)(cfg, job.state, sc)
     outcome = detect_cells(cfg, cells.snr, job.rng(STREAM_DETECTION))
     hit = np.flatnonzero(outcome.detected)
     if cfg.peak_search:
-        hit = hit[local_maxima(cells.key[hit], outcome.measured_snr[hit])]
+        peaks = local_maxima if USE_COMPILED else local_maxima_numpy
+        hit = hit[peaks(cells.key[hit], outcome.measured_snr[hit])]
     dom = keep[cells.dominant[hit]]  # strongest scatterer of each detection
     origin = sc.origin[dom]
     parent = sc.parent[dom]
@@ -280,7 +297,6 @@ def _report(job: _ScanJob, det: _Detected, interference_clear: Array) -> RadarDe
     shift, corrupted = interference_of(cfg, det.interference, interference_clear, det.radial_velocity_mps)
     origin, instance, category = _labels(job.scene, det, corrupted)
     fa = _noise(job)
-    nf = len(fa)
     cells, hit = det.cells, det.hit
     r_all = np.concatenate([cells.range_m[hit], fa.range_m])
     az_all = np.concatenate([cells.azimuth_rad[hit], fa.azimuth_rad])
@@ -289,30 +305,72 @@ def _report(job: _ScanJob, det: _Detected, interference_clear: Array) -> RadarDe
     snr_all = np.concatenate([det.measured_snr, fa.measured_snr])
     meas = measure(cfg, r_all, az_all, el_all, v_all, snr_all, job.rng(STREAM_MEASUREMENT))
     chosen = _strongest(snr_all, cfg.max_detections)
-    u = directions_of(meas.azimuth_rad[chosen], meas.elevation_rad[chosen])
     r, v = meas.range_m[chosen], meas.radial_velocity_mps[chosen]
     az, el = meas.azimuth_rad[chosen], meas.elevation_rad[chosen]
     snr = snr_all[chosen]
-    zi = np.zeros(nf, np.int32)
+    rows = _report_rows if USE_COMPILED else _report_rows_numpy
+    points, vrel, instance_id, category_id, velocity, origin_id, source, position = rows(
+        chosen, meas, det, origin, instance, category
+    )
     return RadarDetections(
         name=job.radar.name,
         scan_time_s=job.state.scan_time_s,
         world_T_sensor=job.state.world_T_sensor,
         ego_T_sensor=job.radar.ego_T_sensor,
-        points_m=r[:, None] * u,
-        vrel_mps=v[:, None] * u,
+        points_m=points,
+        vrel_mps=vrel,
         rcs_dbsm=reported_rcs_dbsm(cfg, snr, r, az, el).astype(np.float32),
         snr_db=10.0 * np.log10(snr),
         range_m=r,
         azimuth_rad=az,
         elevation_rad=el,
         radial_velocity_mps=v,
-        instance_id=np.concatenate([instance, zi])[chosen],
-        category=np.concatenate([category, np.zeros(nf, np.uint8)])[chosen],
-        velocity_mps=np.take(np.concatenate([det.velocity_mps, np.zeros((nf, 3))]), chosen, axis=0),
-        origin=np.concatenate([origin, np.full(nf, RadarOrigin.NOISE, np.uint8)])[chosen],
-        source_instance=np.concatenate([det.source, zi])[chosen].astype(np.int32),
-        true_position_m=np.take(np.concatenate([det.position_m, np.full((nf, 3), np.nan)]), chosen, axis=0),
+        instance_id=instance_id,
+        category=category_id,
+        velocity_mps=velocity,
+        origin=origin_id,
+        source_instance=source,
+        true_position_m=position,
+    )
+
+
+def _report_rows(
+    chosen: Array, meas: Measured, det: _Detected, origin: Array, instance: Array, category: Array
+) -> tuple[Array, ...]:
+    """points_m, vrel_mps and the truth (instance, category, velocity, origin, source instance, position) of
+    the reported rows `chosen` of the detections and then the noise alarms, in one compiled pass."""
+    return kernels.report_rows(
+        chosen,
+        meas.range_m,
+        meas.radial_velocity_mps,
+        meas.azimuth_rad,
+        meas.elevation_rad,
+        instance,
+        category,
+        det.velocity_mps,
+        origin,
+        det.source,
+        det.position_m,
+        int(RadarOrigin.NOISE),
+    )
+
+
+def _report_rows_numpy(
+    chosen: Array, meas: Measured, det: _Detected, origin: Array, instance: Array, category: Array
+) -> tuple[Array, ...]:
+    """The numpy reference of `_report_rows`."""
+    nf = len(meas.range_m) - len(instance)
+    u = directions_of(meas.azimuth_rad[chosen], meas.elevation_rad[chosen])
+    zi = np.zeros(nf, np.int32)
+    return (
+        meas.range_m[chosen][:, None] * u,
+        meas.radial_velocity_mps[chosen][:, None] * u,
+        np.concatenate([instance, zi])[chosen],
+        np.concatenate([category, np.zeros(nf, np.uint8)])[chosen],
+        np.take(np.concatenate([det.velocity_mps, np.zeros((nf, 3))]), chosen, axis=0),
+        np.concatenate([origin, np.full(nf, RadarOrigin.NOISE, np.uint8)])[chosen],
+        np.concatenate([det.source, zi])[chosen].astype(np.int32),
+        np.take(np.concatenate([det.position_m, np.full((nf, 3), np.nan)]), chosen, axis=0),
     )
 
 
@@ -377,7 +435,11 @@ class RigRays:
 
 def rig_rays(scene: Scene, rig: Rig, frame_time_s: float, configs: Sequence[RadarConfig]) -> RigRays:
     """The ray fans of every radar of the rig at its scan time closest to the frame time."""
-    states = [sensor_state(scene.ego, r, scan_time_for(r, frame_time_s)) for r in rig.radars]
+    times = [scan_time_for(r, frame_time_s) for r in rig.radars]
+    if USE_COMPILED:  # one ego motion call for the rig
+        states = sensor_states(scene.ego, rig.radars, times)
+    else:
+        states = [sensor_state(scene.ego, r, t) for r, t in zip(rig.radars, times, strict=True)]
     fans = [fan_of(c) for c in configs]
     rays = [fan_rays(f, s) for f, s in zip(fans, states, strict=True)]
     bounds = np.cumsum([0] + [len(f) for f in fans])
@@ -412,6 +474,11 @@ def rig_scans(
     rays = rig_rays(scene, rig, frame_time_s, configs)
     hits = cast_fans(caster, rays)
     kins = kinematics_at(scene, np.array([st.scan_time_s for st in rays.states]))
+    returns: list[SurfaceReturns | None] = [None] * len(configs)
+    if USE_COMPILED and all(c == configs[0] for c in configs):  # one fan: the patches of all radars at once
+        returns = list(
+            surface_returns_rig(scene, configs[0], rays.fans[0], rays.states, hits, kins, rain_rate_mmph)
+        )
     jobs = [
         _ScanJob(
             scene,
@@ -424,6 +491,7 @@ def rig_scans(
             planes_of(scene.reflectors, cfg),
             functools.partial(rng_for, i),
             rain_rate_mmph,
+            returns[i],
         )
         for i, (radar, cfg) in enumerate(zip(rig.radars, configs, strict=True))
     ]
