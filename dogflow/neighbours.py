@@ -6,7 +6,9 @@
 square root and comparison; only the candidates differ: the targets in the voxels that the box of
 half-width (the query's own bound) around the query touches, which hold every target within that bound. An
 unbounded query looks within 0.5 m, then 1, 2, 4 ... m until it finds one (a target found within the bound
-searched is the nearest). Other dimensions use the KD-tree.
+searched is the nearest). Other dimensions use the KD-tree. "kdtree" hands a few bounded 3-D queries
+against many targets (fewer than one per 16 targets) to the grid too: one compiled pass over the targets
+costs far less than building a KD-tree of all of them for a handful of queries.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ Backend = Literal["grid", "kdtree", "brute_force"]
 _BRUTE_ELEMENTS = 1_000_000  # query x target distances per chunk
 _FIRST_BOUND_M = 0.5  # an unbounded grid query looks this far first, then twice as far each round
 _CELLS_PER_TARGET = 64  # the grid has at most this many voxels per target, 4096 ... 2^21
+_FEW_QUERIES_PER_TARGET = 16  # "kdtree" answers fewer bounded queries than T / 16 with the grid
 
 
 @numba.njit(cache=True)
@@ -165,13 +168,20 @@ def nearest(
     q = len(queries_m)
     if q == 0 or len(targets_m) == 0:
         return np.full(q, np.inf), np.full(q, -1, np.int64)
-    if backend == "grid" and queries_m.shape[1] == 3:
-        return _grid_nearest(queries_m, targets_m, max_distance_m)
     bound = np.broadcast_to(np.asarray(max_distance_m, np.float64), (q,))
+    if queries_m.shape[1] == 3 and (backend == "grid" or (backend == "kdtree" and _few(q, targets_m, bound))):
+        return _grid_nearest(queries_m, targets_m, bound)
     dist, idx = _nearest_one_bound(queries_m, targets_m, float(bound.max()), backend, workers)
     beyond = dist > bound
     dist[beyond], idx[beyond] = np.inf, -1
     return dist, idx
+
+
+def _few(q: int, targets_m: Array, bound_m: Array) -> bool:
+    """Are Q bounded queries few enough against targets (T, 3) for the grid, whose build is one compiled
+    pass, to beat a KD-tree build over every target (the reassignment's few low points: 200 queries, 26k
+    targets, 3 vs 12 ms)?"""
+    return q * _FEW_QUERIES_PER_TARGET < len(targets_m) and bool(np.isfinite(bound_m).all())
 
 
 def _nearest_one_bound(
@@ -215,5 +225,5 @@ def pairs_within(points_m: Array, radius_m: float, backend: Backend = "kdtree") 
         return pairs
     d = np.linalg.norm(points_m[pairs[:, 0]] - points_m[pairs[:, 1]], axis=1)
     pairs = pairs[d < radius_m]
-    order = np.lexsort((pairs[:, 1], pairs[:, 0]))
-    return pairs[order]
+    key = np.sort(pairs[:, 0] * n + pairs[:, 1])  # i < j < n: one integer per pair, in (i, j) order
+    return np.column_stack([key // n, key % n])

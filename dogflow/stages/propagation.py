@@ -73,9 +73,11 @@ def candidate_velocities(
         sel[sel] = radar_dynamic[radar_idx[sel]]
     if not sel.any():
         return np.zeros(0, np.int64), np.zeros((0, 3))
-    rows = np.unique(
-        np.column_stack([labels[sel].astype(np.float64), radar_velocity_mps[radar_idx[sel]]]), axis=0
-    )
+    # each (cluster, radar point) once first: a point's velocity is its radar point's, so the rows of the
+    # repeats are repeats (an integer unique is far cheaper than one over float rows)
+    m = len(radar_velocity_mps)
+    key = np.unique(labels[sel] * m + radar_idx[sel])
+    rows = np.unique(np.column_stack([(key // m).astype(np.float64), radar_velocity_mps[key % m]]), axis=0)
     return rows[:, 0].astype(np.int64), rows[:, 1:]
 
 
