@@ -29,6 +29,7 @@ from dogflow.stages.propagation import (
     candidate_velocities,
     disambiguate,
     majority_vote,
+    point_tables,
 )
 from dogflow.stages.radar import (
     CompensatedRadar,
@@ -229,13 +230,7 @@ def estimate_flow(
             ac.workers,
         )
     with t("12 flow assembly"):
-        # one gather per point from per-cluster tables with a last row for "no cluster" (static, zero)
-        row = np.where(labels >= 0, labels, len(cluster_dynamic))
-        dynamic_of = np.append(cluster_dynamic, False)
-        velocity_of = np.zeros((len(cluster_dynamic) + 1, 3))
-        velocity_of[:-1][cluster_dynamic] = cands.cluster_velocity_mps[cluster_dynamic]
-        lidar_dynamic = dynamic_of[row]
-        point_velocity = velocity_of[row]
+        lidar_dynamic, point_velocity = point_tables(labels, cluster_dynamic, cands.cluster_velocity_mps)
         flow = assemble_flow(
             pts, point_velocity, lidar_dynamic, ego_motion, dt, config.propagation.flow_compose
         )

@@ -14,6 +14,8 @@ from dogflow.neighbours import Backend, nearest
 
 Array = np.ndarray
 
+USE_COMPILED = True  # `point_tables` by its numba kernel, else (the reference) numpy gathers
+
 
 def majority_vote(
     labels: Array, radar_idx: Array, radar_dynamic: Array, fraction: float
@@ -186,6 +188,39 @@ def disambiguate(
     has = chosen >= 0
     velocity[has] = cand_velocity_mps[chosen[has]]
     return Candidates(cand_cluster, cand_velocity_mps, cost, chosen, velocity)
+
+
+def point_tables(labels: Array, cluster_dynamic: Array, cluster_velocity_mps: Array) -> tuple[Array, Array]:
+    """Stage 12's per-point tables: (dynamic (N,) bool, velocity (N, 3) float64) of each lidar point from
+    its cluster labels (N,) int64: a dynamic cluster's flag and velocity (cluster_dynamic (C,) bool,
+    cluster_velocity_mps (C, 3)); False and zero for static clusters and unclustered points (label < 0).
+    One compiled pass (USE_COMPILED), else numpy gathers from tables with a last row for "no cluster"."""
+    if USE_COMPILED:
+        return _point_tables_kernel(
+            np.ascontiguousarray(labels, np.int64),
+            np.ascontiguousarray(cluster_dynamic, np.bool_),
+            np.ascontiguousarray(cluster_velocity_mps, np.float64),
+        )
+    row = np.where(labels >= 0, labels, len(cluster_dynamic))
+    dynamic_of = np.append(cluster_dynamic, False)
+    velocity_of = np.zeros((len(cluster_dynamic) + 1, 3))
+    velocity_of[:-1][cluster_dynamic] = cluster_velocity_mps[cluster_dynamic]
+    return dynamic_of[row], velocity_of[row]
+
+
+@numba.njit(cache=True)
+def _point_tables_kernel(labels: Array, cluster_dynamic: Array, velocity_of: Array) -> tuple[Array, Array]:
+    """`point_tables` point by point (values copied, never computed)."""
+    n = labels.shape[0]
+    dynamic = np.zeros(n, np.bool_)
+    velocity = np.zeros((n, 3))
+    for k in range(n):
+        c = labels[k]
+        if c >= 0 and cluster_dynamic[c]:
+            dynamic[k] = True
+            for a in range(3):
+                velocity[k, a] = velocity_of[c, a]
+    return dynamic, velocity
 
 
 def assemble_flow(
