@@ -6,11 +6,10 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy.spatial import cKDTree
 
 from dogflow.config import PropagationConfig
 from dogflow.frame import transform_points
-from dogflow.neighbours import Backend, nearest
+from dogflow.neighbours import Backend, nearest_distances
 
 Array = np.ndarray
 
@@ -89,47 +88,6 @@ def object_flow(points_m: Array, velocity_mps: Array, ego_motion: Array, dt_s: f
     if compose == "rigid":
         return transform_points(ego_motion, points_m + velocity_mps * dt_s) - points_m
     return transform_points(ego_motion, points_m) - points_m + velocity_mps * dt_s
-
-
-_CHAMFER_BOUNDS_M = (1.0, 4.0, 16.0)  # the KD-tree Chamfer search's rounds, then one without bound
-_BOX_MARGIN_M = 1e-6  # rounding of a box edge never leaves out a target at a round's bound
-
-
-def nearest_distances(
-    queries_m: Array, targets_m: Array, backend: Backend = "kdtree", workers: int = 1
-) -> Array:
-    """(Q,) float64 distance of each query (Q, 3) to its nearest target (T, 3), inf when T = 0.
-
-    Only distances are needed (no index, hence no tie rule), so the "kdtree" path searches in rounds: within
-    1, 4, then 16 m, each on a KD-tree of only the targets inside the box of the queries still unanswered
-    widened by that bound (every target within the bound of such a query lies in it; the moved clusters of
-    stage 11 cover a small part of the next scan), then without bound on a tree of every target for any
-    query left. A tree is built by sliding midpoint (about twice as fast to build as the balanced default).
-    A distance is the same sum of squares and square root whatever the tree holds, as long as it holds the
-    nearest target: the distances of `nearest`, bit for bit."""
-    if len(targets_m) == 0 or len(queries_m) == 0:
-        return np.full(len(queries_m), np.inf)
-    if backend != "kdtree":
-        return nearest(queries_m, targets_m, np.inf, backend, workers)[0]
-    dist = np.full(len(queries_m), np.inf)
-    todo = np.arange(len(queries_m))
-    for bound in _CHAMFER_BOUNDS_M:
-        q = queries_m[todo]
-        reach = bound + _BOX_MARGIN_M
-        lo, hi = q.min(axis=0) - reach, q.max(axis=0) + reach
-        x, y, z = targets_m[:, 0], targets_m[:, 1], targets_m[:, 2]
-        inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
-        if inside.any():
-            tree = cKDTree(targets_m[inside], balanced_tree=False, compact_nodes=False)
-            d = tree.query(q, k=1, distance_upper_bound=bound, workers=workers)[0]
-            found = np.isfinite(d)
-            dist[todo[found]] = d[found]
-            todo = todo[~found]
-        if len(todo) == 0:
-            return dist
-    tree = cKDTree(targets_m, balanced_tree=False, compact_nodes=False)
-    dist[todo] = tree.query(queries_m[todo], k=1, workers=workers)[0]
-    return dist
 
 
 def disambiguate(

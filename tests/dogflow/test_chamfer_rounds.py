@@ -5,9 +5,8 @@ round, targets exactly on a round's box edge, a round whose box holds no target.
 import numpy as np
 import pytest
 
-from dogflow.neighbours import nearest
-from dogflow.stages import propagation
-from dogflow.stages.propagation import nearest_distances
+from dogflow import neighbours
+from dogflow.neighbours import nearest, nearest_distances
 
 
 def _brute(queries: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -25,7 +24,7 @@ def test_each_round_answers_its_queries_bit_for_bit():
     expected = _brute(queries, targets)
     got = nearest_distances(queries, targets)
     assert got.tobytes() == expected.tobytes()
-    bounds = propagation._CHAMFER_BOUNDS_M
+    bounds = neighbours._CHAMFER_BOUNDS_M
     lo = np.concatenate([[0.0], bounds])
     hi = np.concatenate([bounds, [np.inf]])
     assert all(((expected[:4] > a) & (expected[:4] <= b)).sum() == 1 for a, b in zip(lo, hi, strict=True))

@@ -11,10 +11,9 @@ import pytest
 from dogflow_synth import highway, make_pair
 
 from dogflow.config import GroundConfig, preset
-from dogflow.neighbours import nearest
+from dogflow.neighbours import nearest, nearest_distances
 from dogflow.pipeline import estimate_flow
 from dogflow.stages import ground
-from dogflow.stages.propagation import nearest_distances
 
 
 @pytest.mark.parametrize("lattice", [False, True])

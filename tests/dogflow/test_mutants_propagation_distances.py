@@ -1,11 +1,11 @@
-"""dogflow.stages.propagation.nearest_distances (the Chamfer search of stage 11) against the minimum of
+"""dogflow.neighbours.nearest_distances (the Chamfer search of stage 11) against the minimum of
 the full distance matrix, computed here: queries answered inside the first 1 m bound, beyond it, exactly
 at it, no target and no query (docs/testing.md, mutation testing)."""
 
 import numpy as np
 import pytest
 
-from dogflow.stages.propagation import nearest_distances
+from dogflow.neighbours import nearest_distances
 
 
 def _brute(queries: np.ndarray, targets: np.ndarray) -> np.ndarray:
