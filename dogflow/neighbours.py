@@ -26,6 +26,7 @@ _BRUTE_ELEMENTS = 1_000_000  # query x target distances per chunk
 _FIRST_BOUND_M = 0.5  # an unbounded grid query looks this far first, then twice as far each round
 _CELLS_PER_TARGET = 64  # the grid has at most this many voxels per target, 4096 ... 2^21
 _FEW_QUERIES_PER_TARGET = 16  # "kdtree" answers fewer bounded queries than T / 16 with the grid
+_FEW_CELLS_PER_TARGET = 4  # ... on a coarser grid: filling millions of empty voxels costs more than they save
 _CHAMFER_BOUNDS_M = (1.0, 4.0, 16.0)  # the KD-tree distance search's rounds, then one without bound
 _BOX_MARGIN_M = 1e-6  # rounding of a box edge never leaves out a target at a round's bound
 
@@ -101,13 +102,14 @@ def _grid_build(targets: Array, origin: Array, edge: float, dims: Array) -> tupl
 
 
 class _Grid:
-    """Targets (T, 3) sorted into voxels (at most 64 T of them, within 4096 ... 2^21; edge >= edge_m)."""
+    """Targets (T, 3) sorted into voxels (at most cells_per_target T of them, within 4096 ... 2^21; edge >=
+    edge_m)."""
 
-    def __init__(self, targets_m: Array, edge_m: float) -> None:
+    def __init__(self, targets_m: Array, edge_m: float, cells_per_target: int = _CELLS_PER_TARGET) -> None:
         self.targets = np.ascontiguousarray(targets_m, np.float64)
         self.origin = self.targets.min(axis=0)
         extent = self.targets.max(axis=0) - self.origin
-        cells = min(max(1 << 12, _CELLS_PER_TARGET * len(targets_m)), 1 << 21)
+        cells = min(max(1 << 12, cells_per_target * len(targets_m)), 1 << 21)
         edge = max(edge_m, 1e-6, float(np.prod(extent + 1e-6) / cells) ** (1 / 3))
         dims = np.floor(extent / edge).astype(np.int64) + 1
         while int(np.prod(dims)) > cells:  # flat scenes: the volume estimate above is too small
@@ -132,13 +134,18 @@ class _Grid:
         )
 
 
-def _grid_nearest(queries_m: Array, targets_m: Array, max_distance_m: float | Array) -> tuple[Array, Array]:
+def _grid_nearest(
+    queries_m: Array,
+    targets_m: Array,
+    max_distance_m: float | Array,
+    cells_per_target: int = _CELLS_PER_TARGET,
+) -> tuple[Array, Array]:
     """(distance (Q,), index (Q,)) as brute force gives them, inf / -1 beyond the bound (per query or one)."""
     q = len(queries_m)
     bound = np.broadcast_to(np.asarray(max_distance_m, np.float64), (q,))
     unbounded = ~np.isfinite(bound)
     first = np.where(unbounded, _FIRST_BOUND_M, bound)
-    grid = _Grid(targets_m, float(np.median(first)))
+    grid = _Grid(targets_m, float(np.median(first)), cells_per_target)
     dist = np.full(q, np.inf)
     idx = np.full(q, -1, np.int64)
     todo = np.arange(q)
@@ -171,8 +178,10 @@ def nearest(
     if q == 0 or len(targets_m) == 0:
         return np.full(q, np.inf), np.full(q, -1, np.int64)
     bound = np.broadcast_to(np.asarray(max_distance_m, np.float64), (q,))
-    if queries_m.shape[1] == 3 and (backend == "grid" or (backend == "kdtree" and _few(q, targets_m, bound))):
+    if queries_m.shape[1] == 3 and backend == "grid":
         return _grid_nearest(queries_m, targets_m, bound)
+    if queries_m.shape[1] == 3 and backend == "kdtree" and _few(q, targets_m, bound):
+        return _grid_nearest(queries_m, targets_m, bound, _FEW_CELLS_PER_TARGET)
     dist, idx = _nearest_one_bound(queries_m, targets_m, float(bound.max()), backend, workers)
     beyond = dist > bound
     dist[beyond], idx[beyond] = np.inf, -1
