@@ -6,7 +6,9 @@
 square root and comparison; only the candidates differ: the targets in the voxels that the box of
 half-width (the query's own bound) around the query touches, which hold every target within that bound. An
 unbounded query looks within 0.5 m, then 1, 2, 4 ... m until it finds one (a target found within the bound
-searched is the nearest). Other dimensions use the KD-tree.
+searched is the nearest). Other dimensions use the KD-tree. "kdtree" hands a few bounded 3-D queries
+against many targets (fewer than one per 16 targets) to the grid too: one compiled pass over the targets
+costs far less than building a KD-tree of all of them for a handful of queries.
 """
 
 from __future__ import annotations
@@ -23,6 +25,10 @@ Backend = Literal["grid", "kdtree", "brute_force"]
 _BRUTE_ELEMENTS = 1_000_000  # query x target distances per chunk
 _FIRST_BOUND_M = 0.5  # an unbounded grid query looks this far first, then twice as far each round
 _CELLS_PER_TARGET = 64  # the grid has at most this many voxels per target, 4096 ... 2^21
+_FEW_QUERIES_PER_TARGET = 16  # "kdtree" answers fewer bounded queries than T / 16 with the grid
+_FEW_CELLS_PER_TARGET = 4  # ... on a coarser grid: filling millions of empty voxels costs more than they save
+_CHAMFER_BOUNDS_M = (1.0, 4.0, 16.0)  # the KD-tree distance search's rounds, then one without bound
+_BOX_MARGIN_M = 1e-6  # rounding of a box edge never leaves out a target at a round's bound
 
 
 @numba.njit(cache=True)
@@ -96,13 +102,14 @@ def _grid_build(targets: Array, origin: Array, edge: float, dims: Array) -> tupl
 
 
 class _Grid:
-    """Targets (T, 3) sorted into voxels (at most 64 T of them, within 4096 ... 2^21; edge >= edge_m)."""
+    """Targets (T, 3) sorted into voxels (at most cells_per_target T of them, within 4096 ... 2^21; edge >=
+    edge_m)."""
 
-    def __init__(self, targets_m: Array, edge_m: float) -> None:
+    def __init__(self, targets_m: Array, edge_m: float, cells_per_target: int = _CELLS_PER_TARGET) -> None:
         self.targets = np.ascontiguousarray(targets_m, np.float64)
         self.origin = self.targets.min(axis=0)
         extent = self.targets.max(axis=0) - self.origin
-        cells = min(max(1 << 12, _CELLS_PER_TARGET * len(targets_m)), 1 << 21)
+        cells = min(max(1 << 12, cells_per_target * len(targets_m)), 1 << 21)
         edge = max(edge_m, 1e-6, float(np.prod(extent + 1e-6) / cells) ** (1 / 3))
         dims = np.floor(extent / edge).astype(np.int64) + 1
         while int(np.prod(dims)) > cells:  # flat scenes: the volume estimate above is too small
@@ -127,13 +134,18 @@ class _Grid:
         )
 
 
-def _grid_nearest(queries_m: Array, targets_m: Array, max_distance_m: float | Array) -> tuple[Array, Array]:
+def _grid_nearest(
+    queries_m: Array,
+    targets_m: Array,
+    max_distance_m: float | Array,
+    cells_per_target: int = _CELLS_PER_TARGET,
+) -> tuple[Array, Array]:
     """(distance (Q,), index (Q,)) as brute force gives them, inf / -1 beyond the bound (per query or one)."""
     q = len(queries_m)
     bound = np.broadcast_to(np.asarray(max_distance_m, np.float64), (q,))
     unbounded = ~np.isfinite(bound)
     first = np.where(unbounded, _FIRST_BOUND_M, bound)
-    grid = _Grid(targets_m, float(np.median(first)))
+    grid = _Grid(targets_m, float(np.median(first)), cells_per_target)
     dist = np.full(q, np.inf)
     idx = np.full(q, -1, np.int64)
     todo = np.arange(q)
@@ -165,13 +177,59 @@ def nearest(
     q = len(queries_m)
     if q == 0 or len(targets_m) == 0:
         return np.full(q, np.inf), np.full(q, -1, np.int64)
-    if backend == "grid" and queries_m.shape[1] == 3:
-        return _grid_nearest(queries_m, targets_m, max_distance_m)
     bound = np.broadcast_to(np.asarray(max_distance_m, np.float64), (q,))
+    if queries_m.shape[1] == 3 and backend == "grid":
+        return _grid_nearest(queries_m, targets_m, bound)
+    if queries_m.shape[1] == 3 and backend == "kdtree" and _few(q, targets_m, bound):
+        return _grid_nearest(queries_m, targets_m, bound, _FEW_CELLS_PER_TARGET)
     dist, idx = _nearest_one_bound(queries_m, targets_m, float(bound.max()), backend, workers)
     beyond = dist > bound
     dist[beyond], idx[beyond] = np.inf, -1
     return dist, idx
+
+
+def nearest_distances(
+    queries_m: Array, targets_m: Array, backend: Backend = "kdtree", workers: int = 1
+) -> Array:
+    """(Q,) float64 distance of each query (Q, 3) to its nearest target (T, 3), inf when T = 0.
+
+    Only distances are needed (no index, hence no tie rule), so the "kdtree" path searches in rounds: within
+    1, 4, then 16 m, each on a KD-tree of only the targets inside the box of the queries still unanswered
+    widened by that bound (every target within the bound of such a query lies in it; the moved clusters of
+    DoGFlow's stage 11 cover a small part of the next scan), then without bound on a tree of every target
+    for any query left. A tree is built by sliding midpoint (about twice as fast to build as the balanced
+    default). A distance is the same sum of squares and square root whatever the tree holds, as long as it
+    holds the nearest target: the distances of `nearest`, bit for bit."""
+    if len(targets_m) == 0 or len(queries_m) == 0:
+        return np.full(len(queries_m), np.inf)
+    if backend != "kdtree":
+        return nearest(queries_m, targets_m, np.inf, backend, workers)[0]
+    dist = np.full(len(queries_m), np.inf)
+    todo = np.arange(len(queries_m))
+    for bound in _CHAMFER_BOUNDS_M:
+        q = queries_m[todo]
+        reach = bound + _BOX_MARGIN_M
+        lo, hi = q.min(axis=0) - reach, q.max(axis=0) + reach
+        x, y, z = targets_m[:, 0], targets_m[:, 1], targets_m[:, 2]
+        inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
+        if inside.any():
+            tree = cKDTree(targets_m[inside], balanced_tree=False, compact_nodes=False)
+            d = tree.query(q, k=1, distance_upper_bound=bound, workers=workers)[0]
+            found = np.isfinite(d)
+            dist[todo[found]] = d[found]
+            todo = todo[~found]
+        if len(todo) == 0:
+            return dist
+    tree = cKDTree(targets_m, balanced_tree=False, compact_nodes=False)
+    dist[todo] = tree.query(queries_m[todo], k=1, workers=workers)[0]
+    return dist
+
+
+def _few(q: int, targets_m: Array, bound_m: Array) -> bool:
+    """Are Q bounded queries few enough against targets (T, 3) for the grid, whose build is one compiled
+    pass, to beat a KD-tree build over every target (the reassignment's few low points: 200 queries, 26k
+    targets, 3 vs 12 ms)?"""
+    return q * _FEW_QUERIES_PER_TARGET < len(targets_m) and bool(np.isfinite(bound_m).all())
 
 
 def _nearest_one_bound(
@@ -215,5 +273,5 @@ def pairs_within(points_m: Array, radius_m: float, backend: Backend = "kdtree") 
         return pairs
     d = np.linalg.norm(points_m[pairs[:, 0]] - points_m[pairs[:, 1]], axis=1)
     pairs = pairs[d < radius_m]
-    order = np.lexsort((pairs[:, 1], pairs[:, 0]))
-    return pairs[order]
+    key = np.sort(pairs[:, 0] * n + pairs[:, 1])  # i < j < n: one integer per pair, in (i, j) order
+    return np.column_stack([key // n, key % n])

@@ -6,13 +6,14 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy.spatial import cKDTree
 
 from dogflow.config import PropagationConfig
 from dogflow.frame import transform_points
-from dogflow.neighbours import Backend, nearest
+from dogflow.neighbours import Backend, nearest_distances
 
 Array = np.ndarray
+
+USE_COMPILED = True  # `point_tables` by its numba kernel, else (the reference) numpy gathers
 
 
 def majority_vote(
@@ -73,9 +74,11 @@ def candidate_velocities(
         sel[sel] = radar_dynamic[radar_idx[sel]]
     if not sel.any():
         return np.zeros(0, np.int64), np.zeros((0, 3))
-    rows = np.unique(
-        np.column_stack([labels[sel].astype(np.float64), radar_velocity_mps[radar_idx[sel]]]), axis=0
-    )
+    # each (cluster, radar point) once first: a point's velocity is its radar point's, so the rows of the
+    # repeats are repeats (an integer unique is far cheaper than one over float rows)
+    m = len(radar_velocity_mps)
+    key = np.unique(labels[sel] * m + radar_idx[sel])
+    rows = np.unique(np.column_stack([(key // m).astype(np.float64), radar_velocity_mps[key % m]]), axis=0)
     return rows[:, 0].astype(np.int64), rows[:, 1:]
 
 
@@ -85,47 +88,6 @@ def object_flow(points_m: Array, velocity_mps: Array, ego_motion: Array, dt_s: f
     if compose == "rigid":
         return transform_points(ego_motion, points_m + velocity_mps * dt_s) - points_m
     return transform_points(ego_motion, points_m) - points_m + velocity_mps * dt_s
-
-
-_CHAMFER_BOUNDS_M = (1.0, 4.0, 16.0)  # the KD-tree Chamfer search's rounds, then one without bound
-_BOX_MARGIN_M = 1e-6  # rounding of a box edge never leaves out a target at a round's bound
-
-
-def nearest_distances(
-    queries_m: Array, targets_m: Array, backend: Backend = "kdtree", workers: int = 1
-) -> Array:
-    """(Q,) float64 distance of each query (Q, 3) to its nearest target (T, 3), inf when T = 0.
-
-    Only distances are needed (no index, hence no tie rule), so the "kdtree" path searches in rounds: within
-    1, 4, then 16 m, each on a KD-tree of only the targets inside the box of the queries still unanswered
-    widened by that bound (every target within the bound of such a query lies in it; the moved clusters of
-    stage 11 cover a small part of the next scan), then without bound on a tree of every target for any
-    query left. A tree is built by sliding midpoint (about twice as fast to build as the balanced default).
-    A distance is the same sum of squares and square root whatever the tree holds, as long as it holds the
-    nearest target: the distances of `nearest`, bit for bit."""
-    if len(targets_m) == 0 or len(queries_m) == 0:
-        return np.full(len(queries_m), np.inf)
-    if backend != "kdtree":
-        return nearest(queries_m, targets_m, np.inf, backend, workers)[0]
-    dist = np.full(len(queries_m), np.inf)
-    todo = np.arange(len(queries_m))
-    for bound in _CHAMFER_BOUNDS_M:
-        q = queries_m[todo]
-        reach = bound + _BOX_MARGIN_M
-        lo, hi = q.min(axis=0) - reach, q.max(axis=0) + reach
-        x, y, z = targets_m[:, 0], targets_m[:, 1], targets_m[:, 2]
-        inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
-        if inside.any():
-            tree = cKDTree(targets_m[inside], balanced_tree=False, compact_nodes=False)
-            d = tree.query(q, k=1, distance_upper_bound=bound, workers=workers)[0]
-            found = np.isfinite(d)
-            dist[todo[found]] = d[found]
-            todo = todo[~found]
-        if len(todo) == 0:
-            return dist
-    tree = cKDTree(targets_m, balanced_tree=False, compact_nodes=False)
-    dist[todo] = tree.query(queries_m[todo], k=1, workers=workers)[0]
-    return dist
 
 
 def disambiguate(
@@ -184,6 +146,39 @@ def disambiguate(
     has = chosen >= 0
     velocity[has] = cand_velocity_mps[chosen[has]]
     return Candidates(cand_cluster, cand_velocity_mps, cost, chosen, velocity)
+
+
+def point_tables(labels: Array, cluster_dynamic: Array, cluster_velocity_mps: Array) -> tuple[Array, Array]:
+    """Stage 12's per-point tables: (dynamic (N,) bool, velocity (N, 3) float64) of each lidar point from
+    its cluster labels (N,) int64: a dynamic cluster's flag and velocity (cluster_dynamic (C,) bool,
+    cluster_velocity_mps (C, 3)); False and zero for static clusters and unclustered points (label < 0).
+    One compiled pass (USE_COMPILED), else numpy gathers from tables with a last row for "no cluster"."""
+    if USE_COMPILED:
+        return _point_tables_kernel(
+            np.ascontiguousarray(labels, np.int64),
+            np.ascontiguousarray(cluster_dynamic, np.bool_),
+            np.ascontiguousarray(cluster_velocity_mps, np.float64),
+        )
+    row = np.where(labels >= 0, labels, len(cluster_dynamic))
+    dynamic_of = np.append(cluster_dynamic, False)
+    velocity_of = np.zeros((len(cluster_dynamic) + 1, 3))
+    velocity_of[:-1][cluster_dynamic] = cluster_velocity_mps[cluster_dynamic]
+    return dynamic_of[row], velocity_of[row]
+
+
+@numba.njit(cache=True)
+def _point_tables_kernel(labels: Array, cluster_dynamic: Array, velocity_of: Array) -> tuple[Array, Array]:
+    """`point_tables` point by point (values copied, never computed)."""
+    n = labels.shape[0]
+    dynamic = np.zeros(n, np.bool_)
+    velocity = np.zeros((n, 3))
+    for k in range(n):
+        c = labels[k]
+        if c >= 0 and cluster_dynamic[c]:
+            dynamic[k] = True
+            for a in range(3):
+                velocity[k, a] = velocity_of[c, a]
+    return dynamic, velocity
 
 
 def assemble_flow(
