@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -74,6 +73,7 @@ BLOCK_ROWS = 8192  # rows per block of the cell integrals
 EXTINCTION_EFFICIENCY = 2.0  # Q_ext of a droplet, as PlumeSpecies.extinction_per_kg
 TRACK_TAIL_SIGMAS = 5.0  # a cell entirely beyond this many sigma_y of a track gets none of its depth
 ECHO_SKIP_PROBABILITY = 1e-9  # an echo cell is not drawn if its echo reaches the floor less often than this
+ECHO_PARTS = 12  # parts of an echo cell (c tau_H / 12 = 0.5 m) on which its profile is drawn and echoes
 ECHO_DENSITY_CAP = 0.4  # >= phi(0) = 0.39894 (with the table CDF's slope): the echo cells' depth bound
 
 
@@ -197,7 +197,7 @@ def plume_returns(
     bit-identical to the numpy reference (False); the draws are the same.
     """
     compiled = USE_COMPILED if compiled is None else compiled
-    s, model = weather.surface, weather.model
+    model = weather.model
     if not tracks or len(rays) == 0:
         return Particles.concatenate([])
     thr = detection_threshold(spec)
@@ -206,8 +206,9 @@ def plume_returns(
     on = (_sweep_compiled if compiled else _sweep_numpy)(spec, weather, plumes, scene, sources, rays, limit_m)
     if not (on.hard.any() or len(on.echo_rows)):
         return Particles.concatenate([])
-    counts = rng.poisson(on.echo_depth / on.echo_q)  # the echo cells, plume by plume
-    drawn = counts * on.echo_q
+    counts = rng.poisson(on.echo_parts / on.echo_q[:, None])  # the echo cells' parts, plume by plume
+    drawn_parts = counts * on.echo_q[:, None]
+    drawn = drawn_parts.sum(axis=1)
     hard = np.isfinite(limit_m)[on.echo_rows]
     depth = np.bincount(on.echo_rows, weights=np.where(hard, drawn, 0.0), minlength=len(rays))
     parts: list[Particles] = []
@@ -217,16 +218,17 @@ def plume_returns(
             continue
         species, echoed = plume[0].species, slice(lo, hi)
         # the echoes of the drawn cells
-        an, cell = on.echo_entry_m[echoed], np.column_stack([on.echo_entry_m[echoed], on.echo_end_m[echoed]])
-        loud = np.flatnonzero(drawn[echoed] >= floor_depth_of(spec, model, species) * an**2)
-        power, range_m = cloud_echo(
-            model, species, s.spray_echo_range_m, cell[loud], drawn[echoed][loud], alpha_per_m, compiled
+        an = on.echo_start_m[echoed]
+        loud = lo + np.flatnonzero(drawn[echoed] >= floor_depth_of(spec, model, species) * an**2)
+        edges = part_edges(on.echo_start_m[loud], on.echo_end_m[loud], on.echo_parts.shape[1])
+        power, range_m = profile_echo(
+            model, species, edges, drawn_parts[loud], on.echo_front_depth[loud], alpha_per_m
         )
         power *= model.near_field_coupling / thr
         ok = np.flatnonzero(power >= floor)
         intensity = power[ok] * range_m[ok] ** 2 * thr / model.near_field_coupling
         z = np.zeros(len(ok))
-        rows = on.echo_rows[echoed][loud[ok]]
+        rows = on.echo_rows[loud[ok]]
         parts.append(_particles(rows, range_m[ok], z, power[ok], intensity, species.kind, index))
     beams = np.flatnonzero(on.hard)
     drawn_rest = np.zeros(len(beams))
@@ -245,18 +247,22 @@ class SprayOnBeams:
     Per beam (B,): rest_depth L and rest_var V, the sums over the beam's hard-target crossings of the
     expected depth of the droplets not in a drawn echo cell and of Q f tau over them; entry_m, the
     nearest entry of such a crossing (inf: none); hard, whether it has one. The E drawn echo cells,
-    plume by plume (each plume's in beam order): echo_rows (E,) their beams, echo_entry_m, echo_end_m,
-    echo_depth (expected one-way depth), echo_q (Q f of their droplets); echo_counts (P,) per plume."""
+    plume by plume (each plume's in beam order): echo_rows (E,) their beams, echo_start_m, echo_end_m,
+    echo_depth (expected one-way depth), echo_q (Q f of their droplets), echo_front_depth (the expected
+    depth between the beam's entry into the plume and the cell), echo_parts (E, ECHO_PARTS) its expected
+    depth in equal parts; echo_counts (P,) per plume."""
 
     rest_depth: Array
     rest_var: Array
     entry_m: Array
     hard: Array
     echo_rows: Array
-    echo_entry_m: Array
+    echo_start_m: Array
     echo_end_m: Array
     echo_depth: Array
     echo_q: Array
+    echo_front_depth: Array
+    echo_parts: Array
     echo_counts: Array
 
 
@@ -302,10 +308,12 @@ def _sweep_numpy(
         entry,
         np.bincount(hard_rows, minlength=n) > 0,
         np.concatenate([c.rows[c.echo] for c in found]),
-        np.concatenate([c.entry_m[c.echo] for c in found]),
+        np.concatenate([c.cell_start_m[c.echo] for c in found]),
         np.concatenate([c.cell_end_m[c.echo] for c in found]),
         np.concatenate([c.cell_depth[c.echo] for c in found]),
         np.concatenate([c.cell_q[c.echo] for c in found]),
+        np.concatenate([c.front_depth[c.echo] for c in found]),
+        np.concatenate([c.parts[c.echo] for c in found]),
         np.array([np.count_nonzero(c.echo) for c in found], np.int64),
     )
 
@@ -324,20 +332,25 @@ def floor_depth_of(spec: LidarSpec, model: WeatherModel, species: PlumeSpecies) 
 @dataclass(frozen=True, eq=False)
 class Crossings:
     """R beam crossings of one vehicle's plume (one species): rows (R,) the beams; entry_m (R,) t0;
-    cell_end_m, cell_depth, cell_q (R,): the echo cell [t0, end], its expected one-way optical depth and
-    its droplets' Q f (beams entering within the echo range, else t0, 0, 0); echo (R,): whether the echo
-    cell's droplets are drawn (`_echo_drawn`); depth, depth_var (R,): the expected depth of the rest of
-    the crossing (behind the echo cell, or all of it) and the sum of Q f tau over its cells (beams with a
+    cell_start_m, cell_end_m, front_depth, cell_depth, cell_q (R,): the echo cell [start, end]
+    (`echo_cell`), the expected one-way optical depth in front of it and its own, and its droplets' Q f
+    (beams whose echo cell is placed, else t0, t0, 0, 0, 0); echo (R,): whether the echo cell's droplets
+    are drawn (`_echo_drawn`); parts (R, ECHO_PARTS): a drawn echo cell's expected depth in equal parts
+    (`part_edges`; else 0); depth, depth_var (R,): the expected depth of the rest of the crossing (in
+    front of and behind the echo cell, or all of it) and the sum of Q f tau over its cells (beams with a
     hard target, else 0). A crossing is kept where its beam has a hard target or its echo is drawn."""
 
     rows: Array
     entry_m: Array
     depth: Array
     depth_var: Array
+    cell_start_m: Array
     cell_end_m: Array
+    front_depth: Array
     cell_depth: Array
     cell_q: Array
     echo: Array
+    parts: Array
 
 
 def _echo_drawn(cell_depth: Array, cell_q: Array, entry_m: Array, floor_depth: float) -> Array:
@@ -379,6 +392,7 @@ def _scalars(model: WeatherModel, plume: list[TrackPlume], echo_m: float, floor_
             QUADRATURE_SPLITS,
             _echo_cap(plume),
             ECHO_DENSITY_CAP / p.sigma0_m,
+            ECHO_PARTS,
         ]
     )
 
@@ -396,8 +410,11 @@ def _sweep_compiled(
     rest, rest_var, entry, hard, rows, cells, counts = spray_kernel.sweep_plumes(
         *_kernel_arguments(spec, weather, plumes, scene, sources, rays, limit_m)
     )
-    entry_m, end_m, depth, q = (np.ascontiguousarray(c) for c in cells.T)
-    return SprayOnBeams(rest, rest_var, entry, hard, rows[:, 1].copy(), entry_m, end_m, depth, q, counts)
+    start_m, end_m, depth, q, front = (np.ascontiguousarray(c) for c in cells[:, :5].T)
+    parts = np.ascontiguousarray(cells[:, 5:])
+    return SprayOnBeams(
+        rest, rest_var, entry, hard, rows[:, 1].copy(), start_m, end_m, depth, q, front, parts, counts
+    )
 
 
 def _kernel_arguments(
@@ -463,7 +480,9 @@ def _crossings_numpy(
     rows = np.flatnonzero(t1 > t0)
     rows = rows[finite[rows] | (t0[rows] < echo_m)]  # a sky beam can only echo
     on, a, b = body.take(rows), t0[rows], t1[rows]
-    cell_end, cell_depth, cell_q = a.copy(), np.zeros(len(rows)), np.zeros(len(rows))
+    n = len(rows)
+    cell_start, cell_end, front = a.copy(), a.copy(), np.zeros(n)
+    cell_depth, cell_q = np.zeros(n), np.zeros(n)
     near = np.flatnonzero(a < echo_m)
     end = np.minimum(b[near], a[near] + model.pulse_length_m)
     q = droplet_q(spec, plume[0].species, 0.5 * (end + a[near]))
@@ -471,14 +490,23 @@ def _crossings_numpy(
         cap = _echo_cap(plume) * np.minimum(
             ECHO_DENSITY_CAP / plume[0].sigma0_m * (end - a[near]), 1.0 / np.abs(on.dy[near])
         )
-    probe = _echo_drawn(cap, q, a[near], floor_depth)  # the echo cell's depth could reach the floor
-    probed = near[probe]
-    cell_end[probed], cell_q[probed] = end[probe], q[probe]
-    cell_depth[probed] = segment_depth(plume, on.take(probed), np.column_stack([a[probed], end[probe]]))[:, 0]
-    echo = np.zeros(len(rows), bool)
-    echo[probed] = _echo_drawn(cell_depth[probed], cell_q[probed], a[probed], floor_depth)
-    depth, depth_var = np.zeros(len(rows)), np.zeros(len(rows))
-    behind = cell_q > 0  # the rest of the crossing behind a probed echo cell, else all of it
+    # the depth bound of any cell of one pulse length in the crossing (the entry cell's Q f and range are
+    # the largest): where even it cannot reach the floor, no echo cell is placed
+    probed = near[_echo_drawn(cap, q, a[near], floor_depth)]
+    start, stop, ahead, depth = echo_cell(
+        plume, on.take(probed), a[probed], b[probed], model.pulse_length_m, echo_m
+    )
+    cell_start[probed], cell_end[probed], front[probed], cell_depth[probed] = start, stop, ahead, depth
+    cell_q[probed] = droplet_q(spec, plume[0].species, 0.5 * (stop + start))
+    echo = np.zeros(n, bool)
+    echo[probed] = _echo_drawn(cell_depth[probed], cell_q[probed], start, floor_depth)
+    parts = np.zeros((n, ECHO_PARTS))
+    drawn = np.flatnonzero(echo)
+    parts[drawn] = segment_depth(
+        plume, on.take(drawn), part_edges(cell_start[drawn], cell_end[drawn], ECHO_PARTS)
+    )
+    depth, depth_var = np.zeros(n), np.zeros(n)
+    behind = cell_q > 0  # the rest of the crossing: in front of and behind a probed echo cell, else all
     for hard, cells in (
         (np.flatnonzero(finite[rows] & behind), QUADRATURE_SPLITS - 1),
         (np.flatnonzero(finite[rows] & ~behind), QUADRATURE_SPLITS),
@@ -489,17 +517,64 @@ def _crossings_numpy(
         depth[hard] = tau.sum(axis=1)
         q_cells = droplet_q(spec, plume[0].species, 0.5 * (edges[:, 1:] + edges[:, :-1]))
         depth_var[hard] = (q_cells * tau).sum(axis=1)
+    hard = np.flatnonzero(finite[rows] & behind)  # plus the front cell [t0, cell start]
+    q_front = droplet_q(spec, plume[0].species, 0.5 * (cell_start[hard] + a[hard]))
+    depth[hard] = depth[hard] + front[hard]
+    depth_var[hard] = depth_var[hard] + q_front * front[hard]
     keep = finite[rows] | echo
     return Crossings(
         rows[keep],
         a[keep],
         depth[keep],
         depth_var[keep],
+        cell_start[keep],
         cell_end[keep],
+        front[keep],
         cell_depth[keep],
         cell_q[keep],
         echo[keep],
+        parts[keep],
     )
+
+
+def echo_cell(
+    plume: list[TrackPlume], rays: BodyRays, t0: Array, t1: Array, pulse_m: float, echo_m: float
+) -> tuple[Array, Array, Array, Array]:
+    """The echo cell [start, end] (each (B,)) of each body-frame crossing [t0, t1], its expected depth in
+    front, [t0, start], and its own (`segment_depth`).
+
+    The soft echo of a cloud comes from where the received power along the beam peaks: the backscatter
+    profile alpha / r^2 times the two-way transmission, convolved with the pulse (Hahner et al. 2021). It
+    is placed on the one of the candidate cells one pulse length long (clipped to the crossing) of the
+    largest (1 - e^(-2 tau_cell)) e^(-2 tau_front) / r_mid^2 (the echo of a uniform cell in units of
+    pi / (2 S), behind the cloud in front): the entry cell [t0, t0 + D] and, per track, the cell centred
+    on the beam's closest approach to the track in y, where the lateral density peaks (a beam across the
+    plume meets its cloud there, metres behind the wedge's edge); candidates starting beyond echo_m are
+    not placed. The first of equal scores wins."""
+    hi = np.maximum(t0, t1 - pulse_m)
+    best = np.full(len(t0), -np.inf)
+    out = [t0, t0, np.zeros(len(t0)), np.zeros(len(t0))]
+    for k in range(len(plume) + 1):
+        if k == 0:
+            start = t0
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                centre = (plume[k - 1].track_y_m - rays.y) / rays.dy
+            start = np.minimum(np.maximum(centre - 0.5 * pulse_m, t0), hi)
+            start = np.where(np.isnan(start), t0, start)
+        end = np.minimum(start + pulse_m, t1)
+        depth = segment_depth(plume, rays, np.column_stack([start, end]))[:, 0]
+        front = np.zeros(len(t0))
+        ahead = np.flatnonzero(start > t0)
+        front[ahead] = segment_depth(plume, rays.take(ahead), np.column_stack([t0[ahead], start[ahead]]))[
+            :, 0
+        ]
+        mid = 0.5 * (end + start)
+        score = np.where(start < echo_m, -np.expm1(-2.0 * depth) * np.exp(-2.0 * front) / (mid * mid), -1.0)
+        better = score > best
+        best = np.where(better, score, best)
+        out = [np.where(better, new, old) for new, old in zip((start, end, front, depth), out, strict=True)]
+    return out[0], out[1], out[2], out[3]
 
 
 def droplet_q(spec: LidarSpec, species: PlumeSpecies, range_m: Array) -> Array:
@@ -667,94 +742,50 @@ def normal_cdf(u: Array) -> Array:
     return np.where(u < 0, q, 1.0 - q)
 
 
-def cloud_echo(
-    model: WeatherModel,
-    species: PlumeSpecies,
-    far_m: float,
-    cell: Array,
-    drawn: Array,
-    alpha_per_m: float,
-    compiled: bool = True,
+def part_edges(start_m: Array, end_m: Array, parts: int) -> Array:
+    """(E, parts + 1) edges of echo cells [start, end] (each (E,)) cut into equal parts."""
+    return start_m[:, None] + (end_m - start_m)[:, None] * (np.arange(parts + 1) / parts)[None, :]
+
+
+def profile_echo(
+    model: WeatherModel, species: PlumeSpecies, edges: Array, parts: Array, front: Array, alpha_per_m: float
 ) -> tuple[Array, Array]:
-    """Peak soft echo (B,) of a cloud cell [t0, t0 + D] (cell (B, 2)) holding the drawn depth x (B,), in
-    units of rho / R^2, and the range (B,) it is reported at.
+    """Peak soft echo (E,) of echo cells cut into M parts (edges (E, M + 1), m) holding the drawn depths
+    parts (E, M) behind the drawn depth front (E,), in units of rho / R^2, and the range (E,) of the peak.
 
-    The cloud in the cell is taken as uniform, alpha = x / D, beta = alpha / S; its echo at R0 is
-    (pi / S) alpha integral_{t0}^{t0 + D} K(R0 - r) xi(r) exp(-2 alpha (r - t0) - 2 alpha_atm r) / r^2 dr
-    (K the pulse kernel cos^2(pi (R0 - r) / (c tau_H))). Its own extinction is folded into an effective
-    depth D_e = D (1 - e^(-2x)) / (2x) (the weight of a uniform cloud, integral of e^(-2 alpha u) du), so
-    the peak is (pi / S) alpha W(t0, D_e) e^(-2 alpha_atm t0) with W(t0, D) = max_R0 integral_{t0}^{t0 + D}
-    K xi / r^2 dr tabulated once (`echo_table`): exact for a thin cloud and in the thick limit
-    (pi / (2 S)) xi(t0) / t0^2 (intensity up to pi / (2 S)). compiled: the table lookups by
-    spray_kernel.bilinear (the same floats)."""
-    bilinear = spray_kernel.bilinear if compiled else _bilinear
-    t0 = np.ascontiguousarray(cell[:, 0])
-    depth_m = cell[:, 1] - t0
-    area, spread = _step_of_the_same_moments(2.0 * drawn)
-    grid_t0, grid_d, weight, peak = echo_table(model, far_m)
-    w = bilinear(t0, spread * depth_m, grid_t0, grid_d, weight)
-    r0 = np.clip(bilinear(t0, spread * depth_m, grid_t0, grid_d, peak), t0, cell[:, 1])  # in the cloud
-    alpha = drawn / np.maximum(depth_m, 1e-9)
-    power = math.pi / species.lidar_ratio_sr * alpha * (area / spread) * w * np.exp(-2.0 * alpha_per_m * t0)
-    return power, r0
-
-
-def _step_of_the_same_moments(k: Array) -> tuple[Array, Array]:
-    """The weight e^(-k u) on u in [0, 1] as a step of the same area and centroid: (area, length) (B,), both
-    fractions of the cell; (1, 1) for k -> 0 and (1 / k, 2 / k) for k -> inf."""
-    k = np.maximum(k, 1e-6)
-    area = -np.expm1(-k) / k
-    centroid = (1.0 - (1.0 + k) * np.exp(-k)) / (k * k * area)
-    return area, np.minimum(2.0 * centroid, 1.0)
-
-
-ECHO_GRID_M = 0.02  # range step of the echo table
-ECHO_DEPTH_STEP = 5  # cell depths of the table: every 5th range step (0.1 m)
-
-
-@lru_cache(maxsize=16)
-def echo_table(model: WeatherModel, far_m: float) -> tuple[Array, Array, Array, Array]:
-    """Grids t0 (T,), D (D,) and, on them, W(t0, D) = max_R0 integral_{t0}^{t0 + D} K(R0 - r) xi(r) / r^2 dr
-    (1/m) and the R0 of the maximum (T, D); t0 from the overlap start to far_m, D to one pulse length."""
-    pulse = model.pulse_length_m
-    r = np.arange(model.overlap_start_m, far_m + 2.0 * pulse + ECHO_GRID_M, ECHO_GRID_M)
-    g = overlap(model, r) / r**2
-    lag = r[:, None] - r[None, :]  # R0 (rows) minus r (columns)
-    kernel = np.where(np.abs(lag) <= 0.5 * pulse, np.cos(np.pi * lag / pulse) ** 2, 0.0)
-    cumulative = (
-        np.concatenate(
-            [
-                np.zeros((len(r), 1)),
-                np.cumsum(0.5 * (kernel[:, 1:] * g[1:] + kernel[:, :-1] * g[:-1]), axis=1),
-            ],
-            axis=1,
-        )
-        * ECHO_GRID_M
-    )  # (R0, r): integral from the first grid range to r
-    n_t0 = round((far_m - r[0]) / ECHO_GRID_M) + 1
-    steps = np.arange(0, round(pulse / ECHO_GRID_M) + 1, ECHO_DEPTH_STEP)
-    weight = np.empty((n_t0, len(steps)))
-    peak = np.empty((n_t0, len(steps)))
-    for i in range(n_t0):
-        w = cumulative[:, i + steps] - cumulative[:, i][:, None]  # (R0, D)
-        best = np.argmax(w, axis=0)
-        weight[i], peak[i] = w[best, np.arange(len(steps))], r[best]
-    return r[:n_t0], steps * ECHO_GRID_M, weight, peak
-
-
-def _bilinear(x: Array, y: Array, grid_x: Array, grid_y: Array, table: Array) -> Array:
-    """Bilinear interpolation of table (X, Y) on uniform grids at points (x, y) (each (B,)), clamped."""
-    fx = np.clip((x - grid_x[0]) / (grid_x[1] - grid_x[0]), 0.0, len(grid_x) - 1.0)
-    fy = np.clip((y - grid_y[0]) / (grid_y[1] - grid_y[0]), 0.0, len(grid_y) - 1.0)
-    i = np.minimum(fx.astype(np.int64), len(grid_x) - 2)
-    j = np.minimum(fy.astype(np.int64), len(grid_y) - 2)
-    u, v = fx - i, fy - j
-    return (
-        (1 - u) * (1 - v) * table[i, j]
-        + u * (1 - v) * table[i + 1, j]
-        + (1 - u) * v * table[i, j + 1]
-        + u * v * table[i + 1, j + 1]
+    Hahner's soft-target integral P(R0) = (pi / S) integral K(R0 - r) alpha(r) xi(r) T^2(r) / r^2 dr
+    (K the pulse kernel cos^2(pi (R0 - r) / (c tau_H)) on |R0 - r| <= c tau_H / 2, T^2 the two-way
+    transmission from the plume's entry) over the drawn profile: part j (uniform, depth x_j) gives
+    (pi / S) (1 - e^(-2 x_j)) / 2 K(R0 - r_j) xi(r_j) T_j^2 / r_j^2 at the centroid r_j of its own
+    extinction weight e^(-2 alpha (r - e_j)) (the midpoint for a thin part, its near edge for a thick
+    one; T_j^2 = e^(-2 (front + x_<j) - 2 alpha_atm r_j)), so the thin limit is the midpoint rule of the
+    integral and the thick limit (pi / (2 S)) xi / r^2 (intensity up to pi / (2 S)). The peak is taken
+    over 2 M + 1 ranges spanning the cell (the return at the range of the maximum received power)."""
+    n_parts = parts.shape[1]
+    width = edges[:, 1:] - edges[:, :-1]
+    k = 2.0 * parts
+    with np.errstate(divide="ignore", invalid="ignore"):
+        centroid = np.where(k > 1e-6, 1.0 / k - 1.0 / np.expm1(k), 0.5 - k / 12.0)  # of e^(-k u) on [0, 1]
+    r = edges[:, :-1] + width * centroid
+    ahead = front[:, None] + np.cumsum(parts, axis=1) - parts
+    strength = (
+        math.pi
+        / species.lidar_ratio_sr
+        * 0.5
+        * -np.expm1(-k)
+        * np.exp(-2.0 * ahead - 2.0 * alpha_per_m * r)
+        * overlap(model, r)
+        / (r * r)
     )
+    grid = np.linspace(0.0, 1.0, 2 * n_parts + 1)
+    r0 = edges[:, :1] + (edges[:, -1:] - edges[:, :1]) * grid[None, :]  # (E, G)
+    lag = r0[:, :, None] - r[:, None, :]
+    pulse = model.pulse_length_m
+    kernel = np.where(np.abs(lag) <= 0.5 * pulse, np.cos(np.pi * lag / pulse) ** 2, 0.0)
+    power = np.einsum("egm,em->eg", kernel, strength)
+    best = np.argmax(power, axis=1)
+    rows = np.arange(len(best))
+    return power[rows, best], r0[rows, best]
 
 
 def _particles(

@@ -189,12 +189,91 @@ def _beyond_tracks(
     return True
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _echo_cell(
+    bx: float,
+    by: float,
+    bdx: float,
+    bdy: float,
+    t0: float,
+    t1: float,
+    age_t0: float,
+    sigma_t0: float,
+    spread: Array,
+    tracks: Array,
+    p: int,
+    n_tracks: int,
+    scale: float,
+    tail: float,
+    scalars: Array,
+) -> tuple[float, float, float, float, float, float]:
+    """spray.echo_cell of one body-frame crossing [t0, t1]: (start, end, front depth, cell depth) and the
+    age and sigma_y at the end, the candidates in the same order and with the same scores (the one exp
+    and expm1 of a score decide a comparison between candidates)."""
+    rear, v, s0_sq, two_k = spread[p, 0], spread[p, 1], spread[p, 2], spread[p, 3]
+    pulse, echo_m = scalars[p, 3], scalars[p, 2]
+    hi = max(t0, t1 - pulse)
+    best = -np.inf
+    out = (t0, t0, 0.0, 0.0, age_t0, sigma_t0)
+    for k in range(n_tracks + 1):
+        if k == 0:
+            start = t0
+        else:
+            centre = (tracks[p, k - 1] - by) / bdy
+            start = t0 if centre != centre else min(max(centre - 0.5 * pulse, t0), hi)
+        end = min(start + pulse, t1)
+        age_s, sigma_s = _sigma(bx, bdx, start, rear, v, s0_sq, two_k)
+        age_e, sigma_e = _sigma(bx, bdx, end, rear, v, s0_sq, two_k)
+        depth = _cell_depth(
+            by,
+            bdy,
+            start,
+            end,
+            age_s,
+            sigma_s,
+            age_e,
+            sigma_e,
+            s0_sq,
+            two_k,
+            tracks,
+            p,
+            n_tracks,
+            scale,
+            tail,
+        )
+        front = 0.0
+        if start > t0:
+            front = _cell_depth(
+                by,
+                bdy,
+                t0,
+                start,
+                age_t0,
+                sigma_t0,
+                age_s,
+                sigma_s,
+                s0_sq,
+                two_k,
+                tracks,
+                p,
+                n_tracks,
+                scale,
+                tail,
+            )
+        mid = 0.5 * (end + start)
+        score = -math.expm1(-2.0 * depth) * math.exp(-2.0 * front) / (mid * mid) if start < echo_m else -1.0
+        if score > best:
+            best = score
+            out = (start, end, front, depth, age_e, sigma_e)
+    return out
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _grown(rows: Array, cells: Array) -> tuple[Array, Array]:
-    """The echo-cell buffers (E, 2) int and (E, 4) float at twice their length, their rows kept."""
+    """The echo-cell buffers (E, 2) int and (E, C) float at twice their length, their rows kept."""
     m = len(rows)
     more_rows = np.empty((2 * m, 2), np.int64)
-    more_cells = np.empty((2 * m, 4))
+    more_cells = np.empty((2 * m, cells.shape[1]))
     more_rows[:m] = rows
     more_cells[:m] = cells
     return more_rows, more_cells
@@ -280,13 +359,14 @@ def sweep_plumes(
     poses (G, P, 5): cos, sin of the heading and the centre x, y, z of plume p's vehicle at each beam time
     group. Per plume p: wedge (P, 7): x_r, v, v_t, T, H, band lo, hi; spread (P, 4): x_r, v, sigma_0^2,
     2 K; tracks (P, Q) the track y (the first n_tracks (P,)); beam (P, 4): aperture (m), divergence
-    (mrad), droplet diameter (m), Q; scalars (P, 10): the depth scale extinction_per_kg m' / H, t_lo, the
+    (mrad), droplet diameter (m), Q; scalars (P, 11): the depth scale extinction_per_kg m' / H, t_lo, the
     echo range, the pulse length, spray.floor_depth_of, ln spray.ECHO_SKIP_PROBABILITY,
-    spray.TRACK_TAIL_SIGMAS, spray.QUADRATURE_SPLITS, and the echo cells' depth bound, spray._echo_cap
-    and spray.ECHO_DENSITY_CAP / sigma_0. reach, finite (B,): where each beam ends, whether at a hard
-    target. Returns the fields of spray.SprayOnBeams: rest depth, rest variance, entry, hard (B,), the
-    drawn echo cells' (plume, row) (E, 2) and (entry, end, depth, Q f) (E, 4), plume-major (stable), and
-    the number of echo cells of each plume (P,). A beam's sums run over the plumes in order from 0.0, as
+    spray.TRACK_TAIL_SIGMAS, spray.QUADRATURE_SPLITS, the echo cells' depth bound, spray._echo_cap
+    and spray.ECHO_DENSITY_CAP / sigma_0, and spray.ECHO_PARTS (the same in every row). reach, finite
+    (B,): where each beam ends, whether at a hard target. Returns the fields of spray.SprayOnBeams: rest
+    depth, rest variance, entry, hard (B,), the drawn echo cells' (plume, row) (E, 2) and (start, end,
+    depth, Q f, front depth, the depths of its M equal parts) (E, 5 + M), plume-major (stable), and the
+    number of echo cells of each plume (P,). A beam's sums run over the plumes in order from 0.0, as
     numpy's bincount over the plumes' crossings in order."""
     n, n_plumes = columns.shape[1], wedge.shape[0]
     rest = np.zeros(n)
@@ -294,7 +374,8 @@ def sweep_plumes(
     entry = np.full(n, np.inf)
     hard = np.zeros(n, np.bool_)
     echo_rows = np.empty((max(n, 16), 2), np.int64)
-    echo_cells = np.empty((max(n, 16), 4))
+    n_parts = int(scalars[0, 10])
+    echo_cells = np.empty((max(n, 16), 5 + n_parts))
     per_plume = np.zeros(n_plumes, np.int64)
     m = 0
     cull = _cull(columns, group, poses, wedge)
@@ -336,57 +417,69 @@ def sweep_plumes(
             end = t0
             depth, qc = 0.0, 0.0
             age_end, sigma_end = 0.0, 0.0
-            if near:  # the echo cell, one pulse length from the entry, if its depth bound can reach the floor
+            start, front = t0, 0.0
+            if near:  # the echo cell, if the depth bound of a pulse-long cell can reach the floor
                 cell = min(t1, t0 + scalars[p, 3])
                 q_cell = _droplet_q(0.5 * (cell + t0), beam, p)
                 n_min = scalars[p, 4] * (t0 * t0) / q_cell  # droplets whose echo would reach the floor
                 cap = scalars[p, 8] * min(scalars[p, 9] * (cell - t0), 1.0 / abs(bdy))
                 if _drawn(cap / q_cell, n_min, scalars[p, 5]):
                     probed = True
-                    end, qc = cell, q_cell
-                    age_end, sigma_end = _sigma(bx, bdx, end, rear, v, s0_sq, two_k)
-                    depth = _cell_depth(
+                    start, end, front, depth, age_end, sigma_end = _echo_cell(
+                        bx,
                         by,
+                        bdx,
                         bdy,
                         t0,
-                        end,
+                        t1,
                         age_t0,
                         sigma_t0,
-                        age_end,
-                        sigma_end,
-                        s0_sq,
-                        two_k,
+                        spread,
                         tracks,
                         p,
                         nt,
                         scale,
                         tail,
+                        scalars,
                     )
-                    drawn = _drawn(depth / qc, n_min, scalars[p, 5])
+                    qc = _droplet_q(0.5 * (end + start), beam, p)
+                    drawn = _drawn(depth / qc, scalars[p, 4] * (start * start) / qc, scalars[p, 5])
             if drawn:
                 if m == len(echo_rows):
                     echo_rows, echo_cells = _grown(echo_rows, echo_cells)
                 echo_rows[m, 0], echo_rows[m, 1] = p, i
-                echo_cells[m, 0], echo_cells[m, 1], echo_cells[m, 2], echo_cells[m, 3] = t0, end, depth, qc
+                echo_cells[m, 0], echo_cells[m, 1], echo_cells[m, 2], echo_cells[m, 3] = start, end, depth, qc
+                echo_cells[m, 4] = front
+                e0, age0, s0 = start, *_sigma(bx, bdx, start, rear, v, s0_sq, two_k)
+                for j in range(1, n_parts + 1):  # spray.part_edges
+                    e1 = start + (end - start) * (j / n_parts)
+                    age1, s1 = _sigma(bx, bdx, e1, rear, v, s0_sq, two_k)
+                    echo_cells[m, 4 + j] = _cell_depth(
+                        by, bdy, e0, e1, age0, s0, age1, s1, s0_sq, two_k, tracks, p, nt, scale, tail
+                    )
+                    e0, age0, s0 = e1, age1, s1
                 per_plume[p] += 1
                 m += 1
             if not on_target:
                 continue
             # the rest of the crossing in cells uniform in sigma_y (spray.split_uniform_in_sigma)
-            start = end  # behind a probed echo cell, else t0
+            back = end  # behind a probed echo cell, else t0
             parts = int(scalars[p, 7]) - 1 if probed else int(scalars[p, 7])
             age_a, sa = (age_end, sigma_end) if probed else (age_t0, sigma_t0)
             sb = sigma_t1
             total, weighted = 0.0, 0.0
-            e0, age0, s0 = start, age_a, sa
+            e0, age0, s0 = back, age_a, sa
             for j in range(1, parts + 1):
                 kk = j / parts
-                e1 = start + (t1 - start) * (kk * (2.0 * sa + kk * (sb - sa)) / (sa + sb))
+                e1 = back + (t1 - back) * (kk * (2.0 * sa + kk * (sb - sa)) / (sa + sb))
                 age1, s1 = _sigma(bx, bdx, e1, rear, v, s0_sq, two_k)
                 d = _cell_depth(by, bdy, e0, e1, age0, s0, age1, s1, s0_sq, two_k, tracks, p, nt, scale, tail)
                 total += d
                 weighted += _droplet_q(0.5 * (e1 + e0), beam, p) * d
                 e0, age0, s0 = e1, age1, s1
+            if probed:  # the front cell [t0, start]
+                total = total + front
+                weighted = weighted + _droplet_q(0.5 * (start + t0), beam, p) * front
             undrawn = 0.0 if drawn else depth  # an echo cell not drawn joins the rest
             rest[i] += total + undrawn
             rest_var[i] += weighted + qc * undrawn
@@ -396,32 +489,10 @@ def sweep_plumes(
     for p in range(1, n_plumes):
         start_of[p] = start_of[p - 1] + per_plume[p - 1]
     rows_out = np.empty((m, 2), np.int64)
-    cells_out = np.empty((m, 4))
+    cells_out = np.empty((m, 5 + n_parts))
     for k in range(m):  # counting sort by plume, stable: each plume's cells stay in beam order
         p = echo_rows[k, 0]
         rows_out[start_of[p]] = echo_rows[k]
         cells_out[start_of[p]] = echo_cells[k]
         start_of[p] += 1
     return rest, rest_var, entry, hard, rows_out, cells_out, per_plume
-
-
-@numba.njit(cache=True, error_model="numpy")
-def bilinear(x: Array, y: Array, grid_x: Array, grid_y: Array, table: Array) -> Array:
-    """_bilinear: the table (X, Y) on uniform grids at points (x, y) (each (B,)), clamped."""
-    n = len(x)
-    out = np.empty(n)
-    sx, sy = grid_x[1] - grid_x[0], grid_y[1] - grid_y[0]
-    top_x, top_y = len(grid_x) - 1.0, len(grid_y) - 1.0
-    for k in range(n):
-        fx = min(max((x[k] - grid_x[0]) / sx, 0.0), top_x)
-        fy = min(max((y[k] - grid_y[0]) / sy, 0.0), top_y)
-        i = min(int(fx), len(grid_x) - 2)
-        j = min(int(fy), len(grid_y) - 2)
-        u, w = fx - i, fy - j
-        out[k] = (
-            (1 - u) * (1 - w) * table[i, j]
-            + u * (1 - w) * table[i + 1, j]
-            + (1 - u) * w * table[i, j + 1]
-            + u * w * table[i + 1, j + 1]
-        )
-    return out

@@ -19,7 +19,6 @@ from sim.weather.spray import (
     SprayOnBeams,
     _sweep_compiled,
     _sweep_numpy,
-    cloud_echo,
     plume_returns,
     plumes_by_source,
     track_plumes,
@@ -140,14 +139,3 @@ def test_compiled_sweep_equals_the_numpy_reference_field_by_field(weather):
     a = found[0]
     assert a.hard.sum() > 500 and (a.rest_depth > 0).any() and len(a.echo_rows) > 100
     assert (a.echo_counts > 0).sum() >= 2  # echo cells of several plumes, plume by plume
-
-
-def test_compiled_cloud_echo_equals_the_numpy_path():
-    rng = np.random.default_rng(2)
-    t0 = rng.uniform(0.5, 16.0, 2000)
-    cell = np.column_stack([t0, t0 + rng.uniform(0.0, 1.2, 2000)])
-    drawn = rng.exponential(0.3, 2000)
-    species, model = RAIN.surface.spray, RAIN.model
-    echoes = [cloud_echo(model, species, 15.0, cell, drawn, 1e-3, compiled) for compiled in (False, True)]
-    for x, y in zip(echoes[0], echoes[1], strict=True):
-        np.testing.assert_array_equal(x, y)

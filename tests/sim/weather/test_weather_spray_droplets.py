@@ -17,7 +17,7 @@ from sim.rig import minimal_rig
 from sim.scene import SceneObject
 from sim.simulate import SimConfig, Simulator
 from sim.weather import Weather
-from sim.weather.spray import cloud_echo, plume_returns, track_plumes
+from sim.weather.spray import ECHO_PARTS, part_edges, plume_returns, profile_echo, track_plumes
 from sim.weather.surface import WATER_SPRAY, SurfaceModel
 from tests.sim.scenes import box_asset, plane_asset, scene_of
 from tests.validator import validate_h5
@@ -139,7 +139,7 @@ def soft_echo_of_a_uniform_cloud(t0, depth_m, x, lidar_ratio=65.0):
 @pytest.mark.parametrize(
     ("t0", "depth", "x", "rtol"),
     [
-        (0.9, 6.0, 0.01, 0.01),
+        (0.9, 6.0, 0.01, 0.06),  # the part holding the overlap ramp (0.9-1 m) by its midpoint: +4.5 %
         (3.0, 6.0, 0.01, 0.01),
         (1.5, 0.5, 0.01, 0.01),
         (3.0, 6.0, 30.0, 0.01),
@@ -148,11 +148,13 @@ def soft_echo_of_a_uniform_cloud(t0, depth_m, x, lidar_ratio=65.0):
         (5.0, 4.0, 1.0, 0.15),
     ],
 )
-def test_cloud_echo_is_hahners_soft_echo_of_the_cell(t0, depth, x, rtol):
-    # exact for a thin cloud and in the thick limit; between them the cloud's own extinction is a step of
-    # the same area and centroid (documented error up to 15 %)
+def test_profile_echo_of_a_uniform_cell_is_hahners_soft_echo(t0, depth, x, rtol):
+    # exact for a thin cloud (the midpoint rule on 0.5 m parts) and in the thick limit (the parts' own
+    # extinction at their centroid); between them the cloud's extinction part by part
     model = Weather().model
-    power, range_m = cloud_echo(model, WATER_SPRAY, 15.0, np.array([[t0, t0 + depth]]), np.array([x]), 0.0)
+    edges = part_edges(np.array([t0]), np.array([t0 + depth]), ECHO_PARTS)
+    parts = np.full((1, ECHO_PARTS), x / ECHO_PARTS)
+    power, range_m = profile_echo(model, WATER_SPRAY, edges, parts, np.zeros(1), 0.0)
     expected, peak = soft_echo_of_a_uniform_cloud(t0, depth, x)
     assert power[0] == pytest.approx(expected, rel=rtol)
     assert abs(range_m[0] - peak) < 0.3
