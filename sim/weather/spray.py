@@ -17,10 +17,14 @@ number density is c / (rho_p pi D^3 / 6); a droplet at range r intercepts f = (D
 (as the rain drops of sim.weather.particles) and removes Q f of it. A beam's crossing of the wedge is cut
 into cells; the expected optical depth of a cell, tau = integral alpha dl, is computed analytically
 (`segment_depth`). Single droplets (f ~ 1e-5) are never detectable one by one: what a beam sees is the
-cloud's soft-target echo (Hahner et al. 2021, sim.weather.fog) from the droplets within one pulse length
-of its entry into the plume (the echo cell, `cloud_echo`), with the near-field coupling eta of every
-atmospheric return. The droplets of an echo cell are drawn (a Poisson count with the mean tau / (Q f))
-wherever their echo can reach the detection floor; the rest of a beam's droplets, in all plumes, only
+cloud's soft-target echo (Hahner et al. 2021, sim.weather.fog), the pulse convolved with the backscatter
+profile along the beam, reported at the range of the maximum received power, with the near-field
+coupling eta of every atmospheric return. It comes from the echo cell, one pulse length of the crossing
+placed where that power peaks (`echo_cell`: on the cloud around the beam's closest approach to a track,
+not at the wedge's edge, metres in front of it), behind the transmission of the plume in front of it.
+The droplets of an echo cell are drawn in ECHO_PARTS equal parts (Poisson counts with the means
+tau_j / (Q f)) wherever their echo can reach the detection floor, and its echo is the soft-target integral
+over the drawn profile (`profile_echo`); the rest of a beam's droplets, in all plumes, only
 dim its hard target, and are drawn as one Poisson count per beam with the same mean and variance as the
 cell-by-cell counts (`plume_returns`). The hard target behind loses exp(-2 x) with x the drawn depth. A
 thick cloud reaches an intensity of pi / (2 S) = 0.024 for spray: above DoGFlow's 0.008, as on real
@@ -183,15 +187,17 @@ def plume_returns(
     (`Crossings`, summed per beam into `SprayOnBeams` by `_sweep_numpy` or the compiled
     spray_kernel.sweep_plumes): the part [t0, t1] of a beam inside
     the wedge (and the tracks' 5 sigma band) is exact (`wedge_interval`); a beam entering within
-    spray_echo_range_m gets an echo cell one pulse length from its entry, and a beam with a hard target
-    the rest of its crossing in cells uniform in sigma_y (QUADRATURE_SPLITS cells in all). Draws, from rng
-    in this order:
-      1. the droplet count of every echo cell whose echo can reach the detection floor (`_echo_drawn`),
-         Poisson with the mean tau_c / (Q f); its echo is the cloud echo of that drawn depth (`cloud_echo`);
+    spray_echo_range_m gets an echo cell of one pulse length where its echo peaks (`echo_cell`), and a
+    beam with a hard target the rest of its crossing in cells: one in front of the echo cell, the rest
+    behind it uniform in sigma_y (QUADRATURE_SPLITS cells without an echo cell). Draws, from rng in this
+    order:
+      1. the droplet counts of the ECHO_PARTS parts of every echo cell whose echo can reach the detection
+         floor (`_echo_drawn`), Poisson with the means tau_j / (Q f); its echo is the soft-target echo of
+         the drawn profile behind the expected transmission of the plume in front (`profile_echo`);
       2. per hard-target beam, one Poisson count for the rest of its droplets in all plumes (the cells
-         behind the echo cells, and echo cells not drawn): with L the sum of their expected depths and
-         V the sum of Q f tau over them, N ~ Poisson(L^2 / V) droplets of depth V / L each, so the drawn
-         depth has the mean L and the variance V of independent cell-by-cell Poisson counts.
+         in front of and behind the echo cells, and echo cells not drawn): with L the sum of their
+         expected depths and V the sum of Q f tau over them, N ~ Poisson(L^2 / V) droplets of depth V / L
+         each, so the drawn depth has the mean L and the variance V of independent cell-by-cell counts.
     The hard target loses exp(-2 (drawn echo cells + rest)): one depth-only particle per beam, at its
     nearest plume entry. compiled (default USE_COMPILED): the crossings and sums by the numba kernel,
     bit-identical to the numpy reference (False); the draws are the same.
