@@ -272,6 +272,48 @@ class SprayOnBeams:
     echo_counts: Array
 
 
+@dataclass(frozen=True, eq=False)
+class SweepSetup:
+    """What both sweep paths share for the P plumes on a sweep's B beams: columns (6, B) the world beams
+    (x, y, z, dx, dy, dz), group (B,) their time group of group_times_s (G,), reach_m (B,) where each
+    ends (its hard target, else max range), finite (B,) whether at a hard target, poses (P) each plume's
+    vehicle at the group times, floor_depths (P) `floor_depth_of` its species."""
+
+    columns: Array
+    group: Array
+    group_times_s: Array
+    reach_m: Array
+    finite: Array
+    poses: list[PosesAt]
+    floor_depths: list[float]
+
+    @staticmethod
+    def of(
+        spec: LidarSpec,
+        model: WeatherModel,
+        plumes: list[list[TrackPlume]],
+        scene: Scene,
+        sources: list[int],
+        rays: LidarRays,
+        limit_m: Array,
+    ) -> SweepSetup:
+        times, group = time_groups(rays.times_s)
+        poses = []
+        for index in sources:
+            motion = scene.objects[index].motion
+            assert motion is not None
+            poses.append(PosesAt.of(motion, times))
+        return SweepSetup(
+            np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T, np.float64),
+            group,
+            times,
+            np.minimum(limit_m, spec.max_range_m),  # a beam without a hard target ends at max range
+            np.isfinite(limit_m),
+            poses,
+            [floor_depth_of(spec, model, plume[0].species) for plume in plumes],
+        )
+
+
 def _sweep_numpy(
     spec: LidarSpec,
     weather: Weather,
@@ -284,20 +326,12 @@ def _sweep_numpy(
     """`SprayOnBeams` from each plume's `Crossings` (`_crossings_numpy`), summed per beam by bincount in
     the plumes' order: the reference of spray_kernel.sweep_plumes."""
     model, n = weather.model, len(rays)
-    times, group = time_groups(rays.times_s)
-    finite = np.isfinite(limit_m)
-    reach_m = np.minimum(limit_m, spec.max_range_m)  # a beam without a hard target ends at max range
-    columns = np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T, np.float64)
-    found = []
-    for index, plume in zip(sources, plumes, strict=True):
-        motion = scene.objects[index].motion
-        assert motion is not None
-        poses = PosesAt.of(motion, times)
-        floor_depth = floor_depth_of(spec, model, plume[0].species)
-        echo_m = weather.surface.spray_echo_range_m
-        found.append(
-            _crossings_numpy(spec, model, plume, columns, poses, group, reach_m, finite, echo_m, floor_depth)
-        )
+    on = SweepSetup.of(spec, model, plumes, scene, sources, rays, limit_m)
+    finite, echo_m = on.finite, weather.surface.spray_echo_range_m
+    found = [
+        _crossings_numpy(spec, model, plume, on.columns, poses, on.group, on.reach_m, finite, echo_m, floor)
+        for plume, poses, floor in zip(plumes, on.poses, on.floor_depths, strict=True)
+    ]
     rest_rows, rest, rest_var = [], [], []
     for c in found:
         hard = finite[c.rows]
@@ -434,31 +468,28 @@ def _kernel_arguments(
 ) -> tuple[Array, ...]:
     """The arguments of spray_kernel.sweep_plumes (its docstring) for the plumes on a sweep's beams."""
     model = weather.model
-    times, group = time_groups(rays.times_s)
-    columns = np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T, np.float64)
-    poses = np.empty((len(times), len(plumes), 5))
-    for k, index in enumerate(sources):
-        motion = scene.objects[index].motion
-        assert motion is not None
-        at = PosesAt.of(motion, times)
+    on = SweepSetup.of(spec, model, plumes, scene, sources, rays, limit_m)
+    poses = np.empty((len(on.group_times_s), len(plumes), 5))
+    for k, at in enumerate(on.poses):
         poses[:, k, 0], poses[:, k, 1], poses[:, k, 2:] = at.cos, at.sin, at.centre
     tracks = np.zeros((len(plumes), max(len(plume) for plume in plumes)))
     for k, plume in enumerate(plumes):
         tracks[k, : len(plume)] = [q.track_y_m for q in plume]
     echo_m = weather.surface.spray_echo_range_m
-    floor_depths = [floor_depth_of(spec, model, plume[0].species) for plume in plumes]
     return (
-        columns,
-        group,
-        np.minimum(limit_m, spec.max_range_m),  # a beam without a hard target ends at max range
-        np.isfinite(limit_m),
+        on.columns,
+        on.group,
+        on.reach_m,
+        on.finite,
         poses,
         np.array([_wedge_constants(plume) for plume in plumes]),
         np.array([_spread_constants(plume[0]) for plume in plumes]),
         tracks,
         np.array([len(plume) for plume in plumes], np.int64),
         np.array([_beam_constants(spec, plume[0]) for plume in plumes]),
-        np.array([_scalars(model, plume, echo_m, f) for plume, f in zip(plumes, floor_depths, strict=True)]),
+        np.array(
+            [_scalars(model, plume, echo_m, f) for plume, f in zip(plumes, on.floor_depths, strict=True)]
+        ),
     )
 
 
