@@ -228,7 +228,7 @@ def plume_returns(
         loud = lo + np.flatnonzero(drawn[echoed] >= floor_depth_of(spec, model, species) * an**2)
         edges = part_edges(on.echo_start_m[loud], on.echo_end_m[loud], on.echo_parts.shape[1])
         power, range_m = profile_echo(
-            model, species, edges, drawn_parts[loud], on.echo_front_depth[loud], alpha_per_m
+            model, species, edges, drawn_parts[loud], on.echo_front_depth[loud], alpha_per_m, compiled
         )
         power *= model.near_field_coupling / thr
         ok = np.flatnonzero(power >= floor)
@@ -785,7 +785,13 @@ def part_edges(start_m: Array, end_m: Array, parts: int) -> Array:
 
 
 def profile_echo(
-    model: WeatherModel, species: PlumeSpecies, edges: Array, parts: Array, front: Array, alpha_per_m: float
+    model: WeatherModel,
+    species: PlumeSpecies,
+    edges: Array,
+    parts: Array,
+    front: Array,
+    alpha_per_m: float,
+    compiled: bool = True,
 ) -> tuple[Array, Array]:
     """Peak soft echo (E,) of echo cells cut into M parts (edges (E, M + 1), m) holding the drawn depths
     parts (E, M) behind the drawn depth front (E,), in units of rho / R^2, and the range (E,) of the peak.
@@ -797,7 +803,10 @@ def profile_echo(
     extinction weight e^(-2 alpha (r - e_j)) (the midpoint for a thin part, its near edge for a thick
     one; T_j^2 = e^(-2 (front + x_<j) - 2 alpha_atm r_j)), so the thin limit is the midpoint rule of the
     integral and the thick limit (pi / (2 S)) xi / r^2 (intensity up to pi / (2 S)). The peak is taken
-    over 2 M + 1 ranges spanning the cell (the return at the range of the maximum received power)."""
+    over 2 M + 1 ranges spanning the cell (a quarter of a part apart): with theta = 2 pi R / (c tau_H),
+    K = (1 + cos theta_0 cos theta_j + sin theta_0 sin theta_j) / 2 within the support, so each range and
+    each part needs its own cosine and sine only; the sums over the parts by spray_kernel.peak_echo
+    (compiled) or its numpy reference `_peak_echo_numpy`, the same floats."""
     n_parts = parts.shape[1]
     width = edges[:, 1:] - edges[:, :-1]
     k = 2.0 * parts
@@ -815,14 +824,33 @@ def profile_echo(
         / (r * r)
     )
     grid = np.linspace(0.0, 1.0, 2 * n_parts + 1)
-    r0 = edges[:, :1] + (edges[:, -1:] - edges[:, :1]) * grid[None, :]  # (E, G)
-    lag = r0[:, :, None] - r[:, None, :]
-    pulse = model.pulse_length_m
-    kernel = np.where(np.abs(lag) <= 0.5 * pulse, np.cos(np.pi * lag / pulse) ** 2, 0.0)
-    power = np.einsum("egm,em->eg", kernel, strength)
+    r0 = np.ascontiguousarray(edges[:, :1] + (edges[:, -1:] - edges[:, :1]) * grid[None, :])  # (E, G)
+    turn = 2.0 * math.pi / model.pulse_length_m
+    terms = [
+        np.ascontiguousarray(x)
+        for x in (r, strength, strength * np.cos(turn * r), strength * np.sin(turn * r))
+    ]
+    sweep = spray_kernel.peak_echo if compiled else _peak_echo_numpy
+    power, best = sweep(r0, np.cos(turn * r0), np.sin(turn * r0), *terms, 0.5 * model.pulse_length_m)
+    return power, r0[np.arange(len(best)), best]
+
+
+def _peak_echo_numpy(
+    r0: Array, cos0: Array, sin0: Array, r: Array, strength: Array, s_cos: Array, s_sin: Array, half_m: float
+) -> tuple[Array, Array]:
+    """The peak over the ranges r0 (E, G) of P(R0) = sum_j s_j (1 + cos theta_0 cos theta_j + sin theta_0
+    sin theta_j) / 2 over the parts (r, s_j, s_j cos theta_j, s_j sin theta_j, each (E, M)) within
+    half_m of R0: (power (E,), index of its range in r0), the parts summed in order (the reference of
+    spray_kernel.peak_echo)."""
+    total, cos_sum, sin_sum = (np.zeros(r0.shape) for _ in range(3))
+    for m in range(r.shape[1]):
+        inside = np.abs(r0 - r[:, m : m + 1]) <= half_m
+        total = np.where(inside, total + strength[:, m : m + 1], total)
+        cos_sum = np.where(inside, cos_sum + s_cos[:, m : m + 1], cos_sum)
+        sin_sum = np.where(inside, sin_sum + s_sin[:, m : m + 1], sin_sum)
+    power = 0.5 * (total + cos0 * cos_sum + sin0 * sin_sum)
     best = np.argmax(power, axis=1)
-    rows = np.arange(len(best))
-    return power[rows, best], r0[rows, best]
+    return power[np.arange(len(best)), best], best
 
 
 def _particles(

@@ -8,11 +8,12 @@ and the beam's sums over the plumes. It repeats the reference's float operations
 fastmath: no reassociation or fused multiply-add; a cell edge's sigma_y is computed once and shared by
 the two cells that meet there, the same float), and the normal CDF is a table interpolation without exp
 (`TAIL`, spray.normal_cdf), so no library function can differ in the last bit (the one log, of the echo
-decision's Chernoff bound, decides a comparison with ln 1e-9). Three shortcuts leave every result as it
-is: `_cull` (a beam that cannot reach a plume's bounding box), `_beyond_tracks` (a crossing whose
-cells would all get 0.0) and `_drawn` (the echo decision without its log where a bound decides it).
-`bilinear` is spray._bilinear. The random draws stay in numpy
-(sim.weather.spray), from one Generator for both paths.
+decision's Chernoff bound, decides a comparison with ln 1e-9, and the exp and expm1 of the echo cell's
+placement compare candidates). `peak_echo` sums the soft echo's parts, their transcendentals taken in numpy
+by both paths. Three shortcuts leave every result as it is: `_cull` (a beam that cannot reach a plume's
+bounding box), `_beyond_tracks` (a crossing whose cells would all get 0.0) and `_drawn` (the echo
+decision without its log where a bound decides it). The random draws stay in numpy (sim.weather.spray),
+from one Generator for both paths.
 """
 
 from __future__ import annotations
@@ -496,3 +497,35 @@ def sweep_plumes(
         cells_out[start_of[p]] = echo_cells[k]
         start_of[p] += 1
     return rest, rest_var, entry, hard, rows_out, cells_out, per_plume
+
+
+@numba.njit(cache=True, error_model="numpy")
+def peak_echo(
+    r0: Array,
+    cos0: Array,
+    sin0: Array,
+    r: Array,
+    strength: Array,
+    s_cos: Array,
+    s_sin: Array,
+    half_m: float,
+) -> tuple[Array, Array]:
+    """spray._peak_echo_numpy: per echo cell the peak over its ranges r0 (E, G) of the parts' pulse
+    convolution, the parts summed in the same order; (power (E,), index of the peak's range)."""
+    n, n_ranges, n_parts = r0.shape[0], r0.shape[1], r.shape[1]
+    power = np.empty(n)
+    best = np.zeros(n, np.int64)
+    for e in range(n):
+        top = -np.inf
+        for g in range(n_ranges):
+            total, cos_sum, sin_sum = 0.0, 0.0, 0.0
+            for m in range(n_parts):
+                if abs(r0[e, g] - r[e, m]) <= half_m:
+                    total += strength[e, m]
+                    cos_sum += s_cos[e, m]
+                    sin_sum += s_sin[e, m]
+            value = 0.5 * (total + cos0[e, g] * cos_sum + sin0[e, g] * sin_sum)
+            if value > top:
+                top, best[e] = value, g
+        power[e] = top
+    return power, best

@@ -126,5 +126,5 @@ def test_a_beam_far_from_the_cloud_gets_no_echo(origin, direction):
         np.random.default_rng(1),
     )
     assert not np.any(out.power_ratio > 0)
-    # and the test's own integral agrees: below the detection floor (5 sigma of the detection noise under the threshold)
+    # and the test's own integral agrees: below the detection floor (5 sigma of detection noise down)
     assert expected_echo(tracks, origin, direction)[0] < min_candidate_ratio(SPEC, DENSE.model)

@@ -16,11 +16,14 @@ from sim.simulate import SimConfig, Simulator
 from sim.weather import Weather
 from sim.weather.extinction import extinction
 from sim.weather.spray import (
+    ECHO_PARTS,
     SprayOnBeams,
     _sweep_compiled,
     _sweep_numpy,
+    part_edges,
     plume_returns,
     plumes_by_source,
+    profile_echo,
     track_plumes,
 )
 from sim.weather.surface import SurfaceModel
@@ -139,3 +142,16 @@ def test_compiled_sweep_equals_the_numpy_reference_field_by_field(weather):
     a = found[0]
     assert a.hard.sum() > 500 and (a.rest_depth > 0).any() and len(a.echo_rows) > 100
     assert (a.echo_counts > 0).sum() >= 2  # echo cells of several plumes, plume by plume
+
+
+def test_compiled_peak_echo_equals_the_numpy_reference():
+    rng = np.random.default_rng(4)
+    start = rng.uniform(1.0, 15.0, 500)
+    edges = part_edges(start, start + rng.uniform(0.5, 6.0, 500), ECHO_PARTS)
+    parts = rng.exponential(0.05, (500, ECHO_PARTS)) * (rng.random((500, ECHO_PARTS)) < 0.7)
+    front = rng.exponential(0.1, 500)
+    species, model = RAIN.surface.spray, RAIN.model
+    echoes = [profile_echo(model, species, edges, parts, front, 1e-3, compiled) for compiled in (False, True)]
+    for x, y in zip(echoes[0], echoes[1], strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert np.all(echoes[0][0] > 0)
