@@ -77,7 +77,7 @@ BLOCK_ROWS = 8192  # rows per block of the cell integrals
 EXTINCTION_EFFICIENCY = 2.0  # Q_ext of a droplet, as PlumeSpecies.extinction_per_kg
 TRACK_TAIL_SIGMAS = 5.0  # a cell entirely beyond this many sigma_y of a track gets none of its depth
 ECHO_SKIP_PROBABILITY = 1e-9  # an echo cell is not drawn if its echo reaches the floor less often than this
-ECHO_PARTS = 12  # parts of an echo cell (c tau_H / 12 = 0.5 m) on which its profile is drawn and echoes
+ECHO_PARTS = 6  # parts of an echo cell (c tau_H / 6 = 1 m): its profile, on which its echo is integrated
 ECHO_DENSITY_CAP = 0.4  # >= phi(0) = 0.39894 (with the table CDF's slope): the echo cells' depth bound
 
 
@@ -212,9 +212,10 @@ def plume_returns(
     on = (_sweep_compiled if compiled else _sweep_numpy)(spec, weather, plumes, scene, sources, rays, limit_m)
     if not (on.hard.any() or len(on.echo_rows)):
         return Particles.concatenate([])
-    counts = rng.poisson(on.echo_parts / on.echo_q[:, None])  # the echo cells' parts, plume by plume
-    drawn_parts = counts * on.echo_q[:, None]
-    drawn = drawn_parts.sum(axis=1)
+    expected = on.echo_parts.sum(axis=1)
+    drawn = rng.poisson(expected / on.echo_q) * on.echo_q  # the echo cells, plume by plume
+    with np.errstate(divide="ignore", invalid="ignore"):  # their droplets in the parts as expected
+        drawn_parts = on.echo_parts * np.where(expected > 0, drawn / expected, 0.0)[:, None]
     hard = np.isfinite(limit_m)[on.echo_rows]
     depth = np.bincount(on.echo_rows, weights=np.where(hard, drawn, 0.0), minlength=len(rays))
     parts: list[Particles] = []
@@ -224,9 +225,12 @@ def plume_returns(
             continue
         species, echoed = plume[0].species, slice(lo, hi)
         # the echoes of the drawn cells
-        an = on.echo_start_m[echoed]
-        loud = lo + np.flatnonzero(drawn[echoed] >= floor_depth_of(spec, model, species) * an**2)
-        edges = part_edges(on.echo_start_m[loud], on.echo_end_m[loud], on.echo_parts.shape[1])
+        # the echo is at most eta (pi / S) sum_j x_j / e_j^2 (e_j a part's near edge; K, xi, T <= 1 and
+        # (1 - e^(-2x)) / 2 <= x): only cells whose bound reaches the floor are integrated
+        edges = part_edges(on.echo_start_m[echoed], on.echo_end_m[echoed], on.echo_parts.shape[1])
+        bound = (drawn_parts[echoed] / (edges[:, :-1] * edges[:, :-1])).sum(axis=1)
+        loud = np.flatnonzero(bound >= floor_depth_of(spec, model, species))
+        edges, loud = edges[loud], lo + loud
         power, range_m = profile_echo(
             model, species, edges, drawn_parts[loud], on.echo_front_depth[loud], alpha_per_m, compiled
         )

@@ -222,6 +222,8 @@ def _echo_cell(
         else:
             centre = (tracks[p, k - 1] - by) / bdy
             start = t0 if centre != centre else min(max(centre - 0.5 * pulse, t0), hi)
+            if start == t0 or start == out[0]:
+                continue  # the entry cell or the best one again: the same score, the first one wins
         end = min(start + pulse, t1)
         age_s, sigma_s = _sigma(bx, bdx, start, rear, v, s0_sq, two_k)
         age_e, sigma_e = _sigma(bx, bdx, end, rear, v, s0_sq, two_k)
