@@ -815,14 +815,16 @@ def profile_echo(
     width = edges[:, 1:] - edges[:, :-1]
     k = 2.0 * parts
     with np.errstate(divide="ignore", invalid="ignore"):
-        centroid = np.where(k > 1e-6, 1.0 / k - 1.0 / np.expm1(k), 0.5 - k / 12.0)  # of e^(-k u) on [0, 1]
+        grow = np.expm1(k)
+        centroid = np.where(k > 1e-6, 1.0 / k - 1.0 / grow, 0.5 - k / 12.0)  # of e^(-k u) on [0, 1]
+        area = np.where(k > 40.0, 1.0, grow / (1.0 + grow))  # 1 - e^(-k)
     r = edges[:, :-1] + width * centroid
     ahead = front[:, None] + np.cumsum(parts, axis=1) - parts
     strength = (
         math.pi
         / species.lidar_ratio_sr
         * 0.5
-        * -np.expm1(-k)
+        * area
         * np.exp(-2.0 * ahead - 2.0 * alpha_per_m * r)
         * overlap(model, r)
         / (r * r)
@@ -834,18 +836,36 @@ def profile_echo(
         np.ascontiguousarray(x)
         for x in (r, strength, strength * np.cos(turn * r), strength * np.sin(turn * r))
     ]
+    first, step = turn * r0[:, 0], turn * (r0[:, 1] - r0[:, 0])  # theta_0 of the ranges by rotation
+    rotation = [np.ascontiguousarray(x) for x in (np.cos(first), np.sin(first), np.cos(step), np.sin(step))]
     sweep = spray_kernel.peak_echo if compiled else _peak_echo_numpy
-    power, best = sweep(r0, np.cos(turn * r0), np.sin(turn * r0), *terms, 0.5 * model.pulse_length_m)
+    power, best = sweep(r0, *rotation, *terms, 0.5 * model.pulse_length_m)
     return power, r0[np.arange(len(best)), best]
 
 
 def _peak_echo_numpy(
-    r0: Array, cos0: Array, sin0: Array, r: Array, strength: Array, s_cos: Array, s_sin: Array, half_m: float
+    r0: Array,
+    cos_first: Array,
+    sin_first: Array,
+    cos_step: Array,
+    sin_step: Array,
+    r: Array,
+    strength: Array,
+    s_cos: Array,
+    s_sin: Array,
+    half_m: float,
 ) -> tuple[Array, Array]:
     """The peak over the ranges r0 (E, G) of P(R0) = sum_j s_j (1 + cos theta_0 cos theta_j + sin theta_0
     sin theta_j) / 2 over the parts (r, s_j, s_j cos theta_j, s_j sin theta_j, each (E, M)) within
-    half_m of R0: (power (E,), index of its range in r0), the parts summed in order (the reference of
+    half_m of R0, theta_0 of range g the first range's turned g times by the step (cos, sin of both
+    (E,)): (power (E,), index of its range in r0), the parts summed in order (the reference of
     spray_kernel.peak_echo)."""
+    cos0, sin0 = np.empty(r0.shape), np.empty(r0.shape)
+    c, s = cos_first, sin_first
+    for g in range(r0.shape[1]):
+        if g > 0:
+            c, s = c * cos_step - s * sin_step, s * cos_step + c * sin_step
+        cos0[:, g], sin0[:, g] = c, s
     total, cos_sum, sin_sum = (np.zeros(r0.shape) for _ in range(3))
     for m in range(r.shape[1]):
         inside = np.abs(r0 - r[:, m : m + 1]) <= half_m

@@ -504,8 +504,10 @@ def sweep_plumes(
 @numba.njit(cache=True, error_model="numpy")
 def peak_echo(
     r0: Array,
-    cos0: Array,
-    sin0: Array,
+    cos_first: Array,
+    sin_first: Array,
+    cos_step: Array,
+    sin_step: Array,
     r: Array,
     strength: Array,
     s_cos: Array,
@@ -513,20 +515,24 @@ def peak_echo(
     half_m: float,
 ) -> tuple[Array, Array]:
     """spray._peak_echo_numpy: per echo cell the peak over its ranges r0 (E, G) of the parts' pulse
-    convolution, the parts summed in the same order; (power (E,), index of the peak's range)."""
+    convolution, the parts summed and the ranges' angles turned in the same order; (power (E,), index of
+    the peak's range)."""
     n, n_ranges, n_parts = r0.shape[0], r0.shape[1], r.shape[1]
     power = np.empty(n)
     best = np.zeros(n, np.int64)
     for e in range(n):
         top = -np.inf
+        c, s = cos_first[e], sin_first[e]
         for g in range(n_ranges):
+            if g > 0:
+                c, s = c * cos_step[e] - s * sin_step[e], s * cos_step[e] + c * sin_step[e]
             total, cos_sum, sin_sum = 0.0, 0.0, 0.0
             for m in range(n_parts):
                 if abs(r0[e, g] - r[e, m]) <= half_m:
                     total += strength[e, m]
                     cos_sum += s_cos[e, m]
                     sin_sum += s_sin[e, m]
-            value = 0.5 * (total + cos0[e, g] * cos_sum + sin0[e, g] * sin_sum)
+            value = 0.5 * (total + c * cos_sum + s * sin_sum)
             if value > top:
                 top, best[e] = value, g
         power[e] = top
