@@ -210,7 +210,9 @@ def _echo_cell(
 ) -> tuple[float, float, float, float, float, float]:
     """spray.echo_cell of one body-frame crossing [t0, t1]: (start, end, front depth, cell depth) and the
     age and sigma_y at the end, the candidates in the same order and with the same scores (the one exp
-    and expm1 of a score decide a comparison between candidates)."""
+    and expm1 of a score decide a comparison between candidates). A candidate is dropped as soon as a
+    bound of its score (1 / mid^2, then without the transmission in front) cannot beat the best: the
+    same choice."""
     rear, v, s0_sq, two_k = spread[p, 0], spread[p, 1], spread[p, 2], spread[p, 3]
     pulse, echo_m = scalars[p, 3], scalars[p, 2]
     hi = max(t0, t1 - pulse)
@@ -225,6 +227,9 @@ def _echo_cell(
             if start == t0 or start == out[0]:
                 continue  # the entry cell or the best one again: the same score, the first one wins
         end = min(start + pulse, t1)
+        mid = 0.5 * (end + start)
+        if not start < echo_m or 1.0 / (mid * mid) <= best:
+            continue  # its score (at most 1 / mid^2, or -1 beyond the echo range) cannot win
         age_s, sigma_s = _sigma(bx, bdx, start, rear, v, s0_sq, two_k)
         age_e, sigma_e = _sigma(bx, bdx, end, rear, v, s0_sq, two_k)
         depth = _cell_depth(
@@ -244,6 +249,9 @@ def _echo_cell(
             scale,
             tail,
         )
+        bright = -math.expm1(-2.0 * depth)
+        if bright / (mid * mid) <= best:
+            continue  # not even without the cloud in front of it
         front = 0.0
         if start > t0:
             front = _cell_depth(
@@ -263,8 +271,7 @@ def _echo_cell(
                 scale,
                 tail,
             )
-        mid = 0.5 * (end + start)
-        score = -math.expm1(-2.0 * depth) * math.exp(-2.0 * front) / (mid * mid) if start < echo_m else -1.0
+        score = bright * math.exp(-2.0 * front) / (mid * mid)
         if score > best:
             best = score
             out = (start, end, front, depth, age_e, sigma_e)
