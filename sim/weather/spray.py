@@ -212,10 +212,9 @@ def plume_returns(
     on = (_sweep_compiled if compiled else _sweep_numpy)(spec, weather, plumes, scene, sources, rays, limit_m)
     if not (on.hard.any() or len(on.echo_rows)):
         return Particles.concatenate([])
-    expected = on.echo_parts.sum(axis=1)
-    drawn = rng.poisson(expected / on.echo_q) * on.echo_q  # the echo cells, plume by plume
-    with np.errstate(divide="ignore", invalid="ignore"):  # their droplets in the parts as expected
-        drawn_parts = on.echo_parts * np.where(expected > 0, drawn / expected, 0.0)[:, None]
+    counts = rng.poisson(on.echo_parts / on.echo_q[:, None])  # the echo cells' parts, plume by plume
+    drawn_parts = counts * on.echo_q[:, None]
+    drawn = drawn_parts.sum(axis=1)
     hard = np.isfinite(limit_m)[on.echo_rows]
     depth = np.bincount(on.echo_rows, weights=np.where(hard, drawn, 0.0), minlength=len(rays))
     parts: list[Particles] = []
