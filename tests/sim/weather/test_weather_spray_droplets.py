@@ -149,7 +149,7 @@ def soft_echo_of_a_uniform_cloud(t0, depth_m, x, lidar_ratio=65.0):
     ],
 )
 def test_profile_echo_of_a_uniform_cell_is_hahners_soft_echo(t0, depth, x, rtol):
-    # exact for a thin cloud (the midpoint rule on 0.5 m parts) and in the thick limit (the parts' own
+    # exact for a thin cloud (the midpoint rule on 1 m parts) and in the thick limit (the parts' own
     # extinction at their centroid); between them the cloud's extinction part by part
     model = Weather().model
     edges = part_edges(np.array([t0]), np.array([t0 + depth]), ECHO_PARTS)
