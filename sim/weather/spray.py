@@ -831,14 +831,21 @@ def profile_echo(
     grid = np.linspace(0.0, 1.0, 2 * n_parts + 1)
     r0 = np.ascontiguousarray(edges[:, :1] + (edges[:, -1:] - edges[:, :1]) * grid[None, :])  # (E, G)
     turn = 2.0 * math.pi / model.pulse_length_m
-    terms = [
-        np.ascontiguousarray(x)
-        for x in (r, strength, strength * np.cos(turn * r), strength * np.sin(turn * r))
-    ]
     first, step = turn * r0[:, 0], turn * (r0[:, 1] - r0[:, 0])  # theta_0 of the ranges by rotation
-    rotation = [np.ascontiguousarray(x) for x in (np.cos(first), np.sin(first), np.cos(step), np.sin(step))]
+    c = np.ascontiguousarray
     sweep = spray_kernel.peak_echo if compiled else _peak_echo_numpy
-    power, best = sweep(r0, *rotation, *terms, 0.5 * model.pulse_length_m)
+    power, best = sweep(
+        r0,
+        c(np.cos(first)),
+        c(np.sin(first)),
+        c(np.cos(step)),
+        c(np.sin(step)),
+        c(r),
+        c(strength),
+        c(strength * np.cos(turn * r)),
+        c(strength * np.sin(turn * r)),
+        0.5 * model.pulse_length_m,
+    )
     return power, r0[np.arange(len(best)), best]
 
 
