@@ -17,7 +17,6 @@ On this scale DoGFlow's threshold 0.008 falls between the levels 2/255 = 0.0078 
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import StrEnum
 from functools import lru_cache
@@ -37,15 +36,6 @@ USE_COMPILED = True
 """The per-ray passes (sweep expansion, clear-weather returns, detection after the draws, point placement)
 through numba kernels doing the numpy reference's float64 operations in its order (the same bits); False:
 the numpy reference."""
-
-PARALLEL = False
-"""Opt-in: a clear frame's per-lidar passes (`rig_sweeps` here, detection and placement in sim.simulate)
-on POOL's THREADS threads, each lidar writing its own rows (the compiled kernels and numpy's draws release
-the GIL; the same bits either way). Off by default: on the shared 2-core machine (load 6-12) the threads
-cost more than one lidar after another, paired in one process (2026-12-21): wall time +4 % (detections),
-+10 % (sweeps), +54 % (point writes), CPU time +11-14 %; a whole frame +0-4 % wall."""
-THREADS = 2  # the caster's count (sim.raycast.embree.THREADS)
-POOL = ThreadPoolExecutor(max_workers=THREADS)
 
 
 class Timing(StrEnum):
@@ -221,22 +211,11 @@ def rig_sweeps(
     n = sum(sizes)
     origins, directions, times = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
     sweeps, start = [], 0
-    for c, size in zip(cols, sizes, strict=True):
+    for mounted, c, size in zip(lidars, cols, sizes, strict=True):
         part = origins[start : start + size], directions[start : start + size], times[start : start + size]
+        expand_sweep(c, _d_ego(mounted).reshape(-1, 3), *part)
         sweeps.append(LidarRays(*part, _channels(len(c.times_s), c.channels), c))
         start += size
-
-    def expand(mounted: MountedLidar, rays: LidarRays) -> None:
-        assert rays.columns is not None
-        expand_sweep(
-            rays.columns, _d_ego(mounted).reshape(-1, 3), rays.origins_m, rays.directions, rays.times_s
-        )
-
-    if PARALLEL:
-        list(POOL.map(expand, lidars, sweeps))  # each lidar writes its own rows
-    else:
-        for mounted, rays in zip(lidars, sweeps, strict=True):
-            expand(mounted, rays)
     return sweeps, origins, directions, times
 
 

@@ -352,23 +352,12 @@ class Simulator:
         written once, into its rows of the frame's arrays."""
         t = self.frame_time_s(k)
         casts = self._cast_sweeps(k)
-        # independent lidar by lidar: the clear path reads the scene and the hits and nothing else
-        threaded = lidar.PARALLEL and self.config.weather.is_clear and not self.footprint
-        if threaded:
-            self._reflectivity_by_triangle  # noqa: B018 - made once before the threads read it
-            lidars = range(len(casts))
-            detected = list(lidar.POOL.map(self._detected, lidars, [k] * len(casts), casts))
-        else:
-            detected = [self._detected(i, k, cast) for i, cast in enumerate(casts)]
+        detected = [self._detected(i, k, cast) for i, cast in enumerate(casts)]
         sizes = [len(x.det.rows) for x in detected]
         sweep = LidarSweep.empty(sum(sizes))
         ends = np.cumsum(sizes)
-        parts = [sweep.rows(int(e - n), int(e)) for e, n in zip(ends, sizes, strict=True)]
-        if threaded:
-            list(lidar.POOL.map(self._store, detected, [k] * len(casts), parts))
-        else:
-            for x, part in zip(detected, parts, strict=True):
-                self._store(x, k, part)
+        for x, e, n in zip(detected, ends, sizes, strict=True):
+            self._store(x, k, sweep.rows(int(e - n), int(e)))
         lidar_id = np.repeat(np.arange(len(sizes), dtype=np.uint8), sizes)
         scan = LidarScan(
             sweep.stored_m,

@@ -1,13 +1,11 @@
-"""A lidar frame's assembly: every lidar's points written once into its rows of the frame's arrays, one
-lidar after another or on threads (opt-in sim.lidar.PARALLEL), equal the lidars' own sweeps
-(`Simulator.lidar_sweep`, each drawn from its own generator) concatenated in rig order, bit for bit."""
-
-import threading
+"""A lidar frame's assembly: every lidar's points written once into its rows of the frame's arrays equal
+the lidars' own sweeps (`Simulator.lidar_sweep`, each drawn from its own generator) concatenated in rig
+order, bit for bit (the splitting into rows; the values themselves are held to the numpy reference by
+test_lidar_compiled.py and to the previous code by the scenes' hashes)."""
 
 import numpy as np
 import pytest
 
-import sim.lidar as lidar
 from scenarios.build import build
 from scenarios.spec import load_scenario
 from sim.simulate import Simulator
@@ -23,20 +21,9 @@ def _same(a, b, name):
     assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), name
 
 
-@pytest.mark.parametrize("threaded", [False, True])
-def test_frame_equals_the_lidars_sweeps_concatenated(convoy, threaded, monkeypatch):
+def test_frame_equals_the_lidars_sweeps_concatenated(convoy):
     sim, k = convoy, 1
-    monkeypatch.setattr(lidar, "PARALLEL", threaded)
-    threads = set()
-    detected = Simulator._detected
-
-    def spy(self, *args):
-        threads.add(threading.get_ident())
-        return detected(self, *args)
-
-    monkeypatch.setattr(Simulator, "_detected", spy)
     scan, truth = sim.lidar_frame(k)
-    assert len(threads) == (2 if threaded else 1)  # threaded: the six lidars went through both threads
     sweeps = [sim.lidar_sweep(i, k) for i in range(len(sim.rig.lidars))]
     assert all(len(s.times_s) > 1000 for s in sweeps)
     t = sim.frame_time_s(k)
@@ -50,13 +37,3 @@ def test_frame_equals_the_lidars_sweeps_concatenated(convoy, threaded, monkeypat
     hit = np.concatenate([s.object_index for s in sweeps]) >= 0
     np.testing.assert_array_equal(truth.instance_id, np.where(hit, instance, 0))
 
-
-def test_threaded_frame_equals_the_frame_one_lidar_after_another(convoy, monkeypatch):
-    monkeypatch.setattr(lidar, "PARALLEL", True)
-    threaded = convoy.lidar_frame(2)
-    monkeypatch.setattr(lidar, "PARALLEL", False)
-    sequential = convoy.lidar_frame(2)
-    for a, b in zip(threaded, sequential, strict=True):
-        for name, value in vars(b).items():
-            if isinstance(value, np.ndarray):
-                _same(getattr(a, name), value, name)
