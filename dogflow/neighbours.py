@@ -6,9 +6,7 @@
 square root and comparison; only the candidates differ: the targets in the voxels that the box of
 half-width (the query's own bound) around the query touches, which hold every target within that bound. An
 unbounded query looks within 0.5 m, then 1, 2, 4 ... m until it finds one (a target found within the bound
-searched is the nearest). Other dimensions use the KD-tree. "kdtree" hands a few bounded 3-D queries
-against many targets (fewer than one per 16 targets) to the grid too: one compiled pass over the targets
-costs far less than building a KD-tree of all of them for a handful of queries.
+searched is the nearest). Other dimensions use the KD-tree.
 """
 
 from __future__ import annotations
@@ -25,8 +23,6 @@ Backend = Literal["grid", "kdtree", "brute_force"]
 _BRUTE_ELEMENTS = 1_000_000  # query x target distances per chunk
 _FIRST_BOUND_M = 0.5  # an unbounded grid query looks this far first, then twice as far each round
 _CELLS_PER_TARGET = 64  # the grid has at most this many voxels per target, 4096 ... 2^21
-_FEW_QUERIES_PER_TARGET = 16  # "kdtree" answers fewer bounded queries than T / 16 with the grid
-_FEW_CELLS_PER_TARGET = 4  # ... on a coarser grid: filling millions of empty voxels costs more than they save
 _CHAMFER_BOUNDS_M = (1.0, 4.0, 16.0)  # the KD-tree distance search's rounds, then one without bound
 _BOX_MARGIN_M = 1e-6  # rounding of a box edge never leaves out a target at a round's bound
 
@@ -102,14 +98,13 @@ def _grid_build(targets: Array, origin: Array, edge: float, dims: Array) -> tupl
 
 
 class _Grid:
-    """Targets (T, 3) sorted into voxels (at most cells_per_target T of them, within 4096 ... 2^21; edge >=
-    edge_m)."""
+    """Targets (T, 3) sorted into voxels (at most 64 T of them, within 4096 ... 2^21; edge >= edge_m)."""
 
-    def __init__(self, targets_m: Array, edge_m: float, cells_per_target: int = _CELLS_PER_TARGET) -> None:
+    def __init__(self, targets_m: Array, edge_m: float) -> None:
         self.targets = np.ascontiguousarray(targets_m, np.float64)
         self.origin = self.targets.min(axis=0)
         extent = self.targets.max(axis=0) - self.origin
-        cells = min(max(1 << 12, cells_per_target * len(targets_m)), 1 << 21)
+        cells = min(max(1 << 12, _CELLS_PER_TARGET * len(targets_m)), 1 << 21)
         edge = max(edge_m, 1e-6, float(np.prod(extent + 1e-6) / cells) ** (1 / 3))
         dims = np.floor(extent / edge).astype(np.int64) + 1
         while int(np.prod(dims)) > cells:  # flat scenes: the volume estimate above is too small
@@ -134,18 +129,13 @@ class _Grid:
         )
 
 
-def _grid_nearest(
-    queries_m: Array,
-    targets_m: Array,
-    max_distance_m: float | Array,
-    cells_per_target: int = _CELLS_PER_TARGET,
-) -> tuple[Array, Array]:
+def _grid_nearest(queries_m: Array, targets_m: Array, max_distance_m: float | Array) -> tuple[Array, Array]:
     """(distance (Q,), index (Q,)) as brute force gives them, inf / -1 beyond the bound (per query or one)."""
     q = len(queries_m)
     bound = np.broadcast_to(np.asarray(max_distance_m, np.float64), (q,))
     unbounded = ~np.isfinite(bound)
     first = np.where(unbounded, _FIRST_BOUND_M, bound)
-    grid = _Grid(targets_m, float(np.median(first)), cells_per_target)
+    grid = _Grid(targets_m, float(np.median(first)))
     dist = np.full(q, np.inf)
     idx = np.full(q, -1, np.int64)
     todo = np.arange(q)
@@ -177,11 +167,9 @@ def nearest(
     q = len(queries_m)
     if q == 0 or len(targets_m) == 0:
         return np.full(q, np.inf), np.full(q, -1, np.int64)
+    if backend == "grid" and queries_m.shape[1] == 3:
+        return _grid_nearest(queries_m, targets_m, max_distance_m)
     bound = np.broadcast_to(np.asarray(max_distance_m, np.float64), (q,))
-    if queries_m.shape[1] == 3 and backend == "grid":
-        return _grid_nearest(queries_m, targets_m, bound)
-    if queries_m.shape[1] == 3 and backend == "kdtree" and _few(q, targets_m, bound):
-        return _grid_nearest(queries_m, targets_m, bound, _FEW_CELLS_PER_TARGET)
     dist, idx = _nearest_one_bound(queries_m, targets_m, float(bound.max()), backend, workers)
     beyond = dist > bound
     dist[beyond], idx[beyond] = np.inf, -1
@@ -223,13 +211,6 @@ def nearest_distances(
     tree = cKDTree(targets_m, balanced_tree=False, compact_nodes=False)
     dist[todo] = tree.query(queries_m[todo], k=1, workers=workers)[0]
     return dist
-
-
-def _few(q: int, targets_m: Array, bound_m: Array) -> bool:
-    """Are Q bounded queries few enough against targets (T, 3) for the grid, whose build is one compiled
-    pass, to beat a KD-tree build over every target (the reassignment's few low points: 200 queries, 26k
-    targets, 3 vs 12 ms)?"""
-    return q * _FEW_QUERIES_PER_TARGET < len(targets_m) and bool(np.isfinite(bound_m).all())
 
 
 def _nearest_one_bound(

@@ -8,8 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
-from dogflow import neighbours
-from dogflow.neighbours import nearest, pairs_within
+from dogflow.neighbours import pairs_within
 from dogflow.stages import propagation
 from dogflow.stages.propagation import candidate_velocities, point_tables
 
@@ -31,29 +30,6 @@ def test_radius_pairs_are_every_strictly_closer_pair_in_index_order(backend):
     assert [tuple(p) for p in got.tolist()] == want  # every pair once, sorted by i then j
     assert pairs_within(pts[:1], 1.0, backend).shape == (0, 2)
     assert pairs_within(np.array([[0.0, 0, 0], [5.0, 0, 0]]), 1.0, backend).shape == (0, 2)
-
-
-def test_few_bounded_kdtree_queries_go_to_the_grid_with_the_distance_matrix_answer(monkeypatch):
-    """Ties on a lattice: the smallest index wins (argmin's rule), bounds are inclusive; many queries, or
-    an unbounded one, stay on the KD-tree."""
-    calls = []
-    grid = neighbours._grid_nearest
-    monkeypatch.setattr(neighbours, "_grid_nearest", lambda *a: calls.append(len(a[0])) or grid(*a))
-    g = np.arange(-10.0, 11.0)
-    targets = np.stack(np.meshgrid(g, g, np.arange(5.0)), -1).reshape(-1, 3)  # 2205 points
-    queries = np.array([[0.5, 0.5, 0.5], [3.0, 4.0, 1.0], [0.5, 0.0, 0.0], [40.0, 0, 0], [0.0, 0, 2.2]])
-    bound = np.array([1.0, 0.1, 0.5, 5.0, 0.25])
-    d2 = ((queries[:, None, :] - targets[None, :, :]) ** 2).sum(axis=2)
-    j = d2.argmin(axis=1)
-    d = np.sqrt(d2[np.arange(len(queries)), j])
-    ok = d <= bound
-    dist, idx = nearest(queries, targets, bound, "kdtree")
-    assert calls == [len(queries)]
-    assert np.array_equal(dist, np.where(ok, d, np.inf)) and np.array_equal(idx, np.where(ok, j, -1))
-    assert ok.tolist() == [True, True, True, False, True] and d[2] == 0.5  # exactly at the bound
-    nearest(queries, targets, np.inf, "kdtree")
-    nearest(targets[:200] + 0.25, targets, 1.0, "kdtree")
-    assert calls == [len(queries)]
 
 
 def _straight_candidates(labels, radar_idx, cluster_dynamic, radar_velocity, radar_dynamic, include_static):
