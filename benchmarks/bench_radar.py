@@ -71,10 +71,6 @@ PARTS: dict[str, tuple[str, ...]] = {
     ),
     "occlusion casts": ("cast_legs",),
     "detection/CFAR": (
-        "geometry_of",
-        "in_coverage",
-        "alias",
-        "merge",
         "covered_cells",
         "detect_cells",
         "local_maxima",

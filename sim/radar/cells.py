@@ -11,13 +11,13 @@ Scatterers in one cell merge into one detection: its mean SNR is the sum of thei
 range, direction and Doppler are their power-weighted means, and its ground truth is that of the strongest
 contributor (`dominant`). Two returns farther apart than one cell in any coordinate therefore never merge;
 returns in the same cell always do, so objects side by side at the same range and speed merge when their
-nearest parts share azimuth cells. Integer keys, their unique cells and the peak search compiled (numba);
-the numpy reference uses np.unique and bincount (`merge_numpy`).
+nearest parts share azimuth cells. `merge` is the numpy merge (np.unique, np.bincount), the reference of
+the compiled one of a scan (sim.radar.scan_cells); the key packing is `_pack` (numpy) and `pack_key` (the
+compiled kernels'). The peak search is compiled, `local_maxima_numpy` its reference.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numba
@@ -66,6 +66,15 @@ def _pack(i_r: Array, i_a: Array, i_e: Array, i_v: Array) -> Array:
     return key | i_v
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def pack_key(i_r: np.int64, i_a: np.int64, i_e: np.int64, i_v: np.int64) -> np.int64:  # pragma: no cover
+    # `_pack` of one cell, for the compiled kernels (sim.radar.scan_cells); checked against it
+    key = i_r << (_AZIMUTH_BITS + _ELEVATION_BITS + _DOPPLER_BITS)
+    key |= (i_a + _OFFSET_A) << (_ELEVATION_BITS + _DOPPLER_BITS)
+    key |= (i_e + _OFFSET_E) << _DOPPLER_BITS
+    return key | i_v
+
+
 @dataclass(frozen=True, eq=False)
 class Cells:
     """C occupied cells: key (C,) int64; snr (C,) summed mean SNR; range_m, azimuth_rad, elevation_rad,
@@ -86,167 +95,23 @@ class Cells:
 
 
 def merge(config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Array, snr: Array) -> Cells:
-    """Merge N returns by cell.
+    """Merge N returns by cell, in numpy: the reference of the compiled merge of a scan
+    (sim.radar.scan_cells.covered_cells, equal bit for bit; `covered_cells_numpy` calls this).
 
     range_m (N,), sensor-frame unit direction (N, 3), aliased v_meas_mps (N,), mean SNR (N,) linear.
     Cells come out in key order (range-major); ties for the dominant scatterer go to the later index.
-    The cell keys and the per-cell sums run in compiled passes (`merge_numpy`: the numpy reference, equal
-    bit for bit).
+    The keys' unique cells by np.unique, the per-cell sums by np.bincount, the strongest by np.maximum.at.
     """
-    return _merge(config, range_m, direction, v_meas_mps, snr, _keys_compiled, _cell_sums_kernel)
-
-
-def merge_numpy(
-    config: RadarConfig, range_m: Array, direction: Array, v_meas_mps: Array, snr: Array
-) -> Cells:
-    """The reference of `merge`: the keys by numpy, the per-cell sums by np.bincount and np.maximum.at."""
-    return _merge(config, range_m, direction, v_meas_mps, snr, _keys_numpy, _cell_sums_numpy)
-
-
-CellKeys = Callable[[RadarConfig, Array, Array, Array, Array], tuple[Array, Array]]
-"""(config, range_m, sin_az, elevation_rad, v_meas_mps (N,)) -> the occupied cells' packed keys (C,) int64
-in increasing order and the cell of each return (N,) int64 (np.unique with return_inverse)."""
-
-
-def _keys_numpy(
-    config: RadarConfig, range_m: Array, sin_az: Array, el: Array, v_meas_mps: Array
-) -> tuple[Array, Array]:
-    keys = _pack(*_indices(config, range_m, sin_az, el, v_meas_mps))
-    key, inv = np.unique(keys, return_inverse=True)
-    return key, inv.astype(np.int64, copy=False)
-
-
-def _keys_compiled(
-    config: RadarConfig, range_m: Array, sin_az: Array, el: Array, v_meas_mps: Array
-) -> tuple[Array, Array]:
-    keys = _keys_kernel(
-        np.asarray(range_m, dtype=np.float64),
-        sin_az,
-        el,
-        np.asarray(v_meas_mps, dtype=np.float64),
-        config.range_resolution_m,
-        float(np.deg2rad(config.azimuth_resolution_deg)),
-        float(np.deg2rad(config.elevation_resolution_deg)),
-        config.v_max_mps,
-        config.doppler_resolution_mps,
-        config.doppler_bins,
-    )
-    return _unique_kernel(keys, radix_order(keys))
-
-
-_RADIX_BITS = 11  # digits of 11 bits: a 2048-entry histogram per pass, five passes for the keys' 52 bits
-
-
-@numba.njit(cache=True, nogil=True)
-def radix_order(keys: Array) -> Array:  # pragma: no cover - compiled; checked against np.argsort
-    """(N,) int64 stable ascending order of int64 keys (N,): an LSD radix sort of key - min(keys) over as
-    many 11-bit digits as max - min spans. The order np.argsort(keys, kind="stable") gives; branch-free,
-    where a comparison sort of these keys is several times slower."""
-    n = len(keys)
-    order = np.arange(n)
-    if n < 2:
-        return order
-    lo, hi = keys.min(), keys.max()
-    span = np.uint64(hi) - np.uint64(lo)  # modular: the exact span even across the sign
-    shifted = np.empty(n, dtype=np.uint64)
-    for i in range(n):
-        shifted[i] = np.uint64(keys[i]) - np.uint64(lo)
-    buckets = 1 << _RADIX_BITS
-    mask = np.uint64(buckets - 1)
-    count = np.empty(buckets, dtype=np.int64)
-    spare = np.empty(n, dtype=np.int64)
-    shift = np.uint64(0)
-    while shift < 64 and (span >> shift) != 0:
-        count[:] = 0
-        for i in range(n):
-            count[(shifted[i] >> shift) & mask] += 1
-        total = 0
-        for b in range(buckets):
-            c = count[b]
-            count[b] = total
-            total += c
-        for j in range(n):
-            i = order[j]
-            b = (shifted[i] >> shift) & mask
-            spare[count[b]] = i
-            count[b] += 1
-        order, spare = spare, order
-        shift += np.uint64(_RADIX_BITS)
-    return order
-
-
-@numba.njit(cache=True, nogil=True)
-def _unique_kernel(keys: Array, order: Array) -> tuple[Array, Array]:  # pragma: no cover - compiled
-    # walk the keys in sorted order: a new cell at every change of key (np.unique's result, any sort order)
-    n = len(keys)
-    unique = np.empty(n, dtype=np.int64)
-    inverse = np.empty(n, dtype=np.int64)
-    c = -1
-    for j in range(n):
-        i = order[j]
-        if c < 0 or keys[i] != unique[c]:
-            c += 1
-            unique[c] = keys[i]
-        inverse[i] = c
-    return unique[: c + 1].copy(), inverse
-
-
-@numba.njit(cache=True, nogil=True)
-def _keys_kernel(
-    range_m: Array,
-    sin_az: Array,
-    el: Array,
-    v: Array,
-    d_r: float,
-    d_sin: float,
-    d_el: float,
-    v_max: float,
-    d_v: float,
-    bins: int,
-) -> Array:  # pragma: no cover - compiled; checked against numpy
-    # the divisions and floors of `_indices`, packed as `_pack` packs them
-    key = np.empty(len(range_m), dtype=np.int64)
-    for i in range(len(range_m)):
-        i_r = np.int64(np.floor(range_m[i] / d_r))
-        i_a = np.int64(np.floor(sin_az[i] / d_sin))
-        i_e = np.int64(np.floor(el[i] / d_el))
-        i_v = np.int64(np.floor((v[i] + v_max) / d_v))  # cast, then clip, as `_indices` (NaN: bin 0)
-        if i_v < 0:
-            i_v = np.int64(0)
-        elif i_v > bins - 1:
-            i_v = np.int64(bins - 1)
-        k = i_r << (_AZIMUTH_BITS + _ELEVATION_BITS + _DOPPLER_BITS)
-        k |= (i_a + _OFFSET_A) << (_ELEVATION_BITS + _DOPPLER_BITS)
-        k |= (i_e + _OFFSET_E) << _DOPPLER_BITS
-        key[i] = k | i_v
-    return key
-
-
-CellSums = Callable[[Array, int, Array, Array, Array, Array], tuple[Array, Array, Array]]
-"""(inv (N,) cell of each return, C, snr (N,), range_m (N,), v (N,), direction (N, 3)) -> per cell: sums
-(6, C) of snr, snr R, snr v, snr u_x, snr u_y, snr u_z; dominant (C,) its strongest return; count (C,)."""
-
-
-def _merge(
-    config: RadarConfig,
-    range_m: Array,
-    direction: Array,
-    v_meas_mps: Array,
-    snr: Array,
-    keys_of: CellKeys,
-    sums_of: CellSums,
-) -> Cells:
-    n = len(range_m)
-    if n == 0:
+    if len(range_m) == 0:
         z = np.zeros(0)
         zi = np.zeros(0, np.int64)
         return Cells(zi, z, z, z, z, z, zi, zi)
     ux, uy, uz = direction[:, 0], direction[:, 1], direction[:, 2]
     sin_az = uy / np.maximum(np.hypot(ux, uy), 1e-300)
     el = np.arcsin(np.clip(uz, -1.0, 1.0))
-    key, inv = keys_of(config, range_m, sin_az, el, v_meas_mps)
-    sums, dominant, count = sums_of(
-        inv,
+    key, inv = np.unique(_pack(*_indices(config, range_m, sin_az, el, v_meas_mps)), return_inverse=True)
+    sums, dominant, count = _cell_sums(
+        inv.astype(np.int64, copy=False),
         len(key),
         np.asarray(snr, dtype=np.float64),
         np.asarray(range_m, dtype=np.float64),
@@ -267,9 +132,10 @@ def _merge(
     )
 
 
-def _cell_sums_numpy(
+def _cell_sums(
     inv: Array, c: int, snr: Array, range_m: Array, v: Array, direction: Array
 ) -> tuple[Array, Array, Array]:
+    # per cell: sums (6, C) of snr, snr R, snr v, snr u_x, snr u_y, snr u_z; the strongest return; count
     weights = (
         snr,
         snr * range_m,
@@ -285,30 +151,6 @@ def _cell_sums_numpy(
     dominant = np.empty(c, dtype=np.int64)
     dominant[inv[rows]] = rows
     return sums, dominant, np.bincount(inv, minlength=c)
-
-
-@numba.njit(cache=True, nogil=True)
-def _cell_sums_kernel(
-    inv: Array, c: int, snr: Array, range_m: Array, v: Array, direction: Array
-) -> tuple[Array, Array, Array]:  # pragma: no cover - compiled; checked against numpy
-    # in input order, products rounded separately: the additions of np.bincount, in its order
-    sums = np.zeros((6, c))
-    strongest = np.zeros(c)
-    dominant = np.empty(c, dtype=np.int64)
-    count = np.zeros(c, dtype=np.int64)
-    for i in range(len(inv)):
-        k, s = inv[i], snr[i]
-        sums[0, k] += s
-        sums[1, k] += s * range_m[i]
-        sums[2, k] += s * v[i]
-        sums[3, k] += s * direction[i, 0]
-        sums[4, k] += s * direction[i, 1]
-        sums[5, k] += s * direction[i, 2]
-        count[k] += 1
-        if s >= strongest[k]:  # the later of equals, as the reference's last write
-            strongest[k] = s
-            dominant[k] = i
-    return sums, dominant, count
 
 
 _STEP_A = 1 << (_ELEVATION_BITS + _DOPPLER_BITS)

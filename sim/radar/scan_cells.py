@@ -2,7 +2,7 @@
 Doppler aliasing and the resolution-cell merge (`covered_cells`).
 
 The numpy reference is `covered_cells_numpy`: sim.radar.measurement.geometry_of, in_coverage and alias, then
-sim.radar.cells.merge_numpy, one numpy call per step. The compiled path makes the same floating-point
+sim.radar.cells.merge, one numpy call per step. The compiled path makes the same floating-point
 operations in the same order (products rounded one by one, the squared range summed as np.einsum sums it,
 numpy's remainder, np.deg2rad / np.rad2deg as their multiplications), and leaves the transcendental functions
 whose numba versions differ from numpy's in the last bit (arctan2, arcsin: numpy's SIMD loops) to numpy, on
@@ -18,17 +18,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from sim.radar.cells import (
-    _AZIMUTH_BITS,
-    _DOPPLER_BITS,
-    _ELEVATION_BITS,
-    _OFFSET_A,
-    _OFFSET_E,
-    Cells,
-    _unique_kernel,
-    merge_numpy,
-    radix_order,
-)
+from sim.radar.cells import Cells, merge, pack_key
 from sim.radar.config import RadarConfig
 from sim.radar.kernels import _dot3
 from sim.radar.measurement import alias, geometry_of, in_coverage
@@ -43,9 +33,7 @@ def covered_cells_numpy(config: RadarConfig, state: SensorState, sc: Scatterers)
     g = geometry_of(state.to_sensor(sc.position_m))
     keep = np.flatnonzero(in_coverage(config, g) & (sc.snr >= 10.0 ** (config.prune_snr_db / 10.0)))
     v_meas = alias(sc.radial_velocity_mps[keep], config.v_max_mps)
-    return keep, merge_numpy(
-        config, g.range_m[keep], np.take(g.direction, keep, axis=0), v_meas, sc.snr[keep]
-    )
+    return keep, merge(config, g.range_m[keep], np.take(g.direction, keep, axis=0), v_meas, sc.snr[keep])
 
 
 def covered_cells(config: RadarConfig, state: SensorState, sc: Scatterers) -> tuple[Array, Cells]:
@@ -74,7 +62,7 @@ def covered_cells(config: RadarConfig, state: SensorState, sc: Scatterers) -> tu
         config.v_max_mps,
     )
     if len(keep) == 0:
-        return keep, merge_numpy(config, range_m[keep], u[keep], v_meas, sc.snr[keep])
+        return keep, merge(config, range_m[keep], u[keep], v_meas, sc.snr[keep])
     key, sums, dominant, count, mz_unit = _merge_kernel(
         keep,
         range_m,
@@ -183,7 +171,7 @@ two differ by a few ulp (relative 1e-15, 5e-14 cells at the |sin(az)| / d_sin <=
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _azimuth_cell(x: float, y: float, d_sin: float) -> np.int64:  # pragma: no cover - compiled; checked
-    # floor(sin_az / d_sin), sin_az = y / max(hypot(x, y), 1e-300) as `cells._merge` computes it; libm's
+    # floor(sin_az / d_sin), sin_az = y / max(hypot(x, y), 1e-300) as `cells.merge` computes it; libm's
     # hypot is slow, so the cheap quotient decides wherever it is farther than AZIMUTH_EDGE from an edge
     xy = x * x + y * y
     if xy > 1e-200:
@@ -192,6 +180,63 @@ def _azimuth_cell(x: float, y: float, d_sin: float) -> np.int64:  # pragma: no c
         if q - cell > AZIMUTH_EDGE and cell + 1.0 - q > AZIMUTH_EDGE:
             return np.int64(cell)
     return np.int64(np.floor((y / max(np.hypot(x, y), 1e-300)) / d_sin))
+
+
+_RADIX_BITS = 11  # digits of 11 bits: a 2048-entry histogram per pass, five passes for the keys' 52 bits
+
+
+@numba.njit(cache=True, nogil=True)
+def radix_order(keys: Array) -> Array:  # pragma: no cover - compiled; checked against np.argsort
+    """(N,) int64 stable ascending order of int64 keys (N,): an LSD radix sort of key - min(keys) over as
+    many 11-bit digits as max - min spans. The order np.argsort(keys, kind="stable") gives; branch-free,
+    where a comparison sort of these keys is several times slower."""
+    n = len(keys)
+    order = np.arange(n)
+    if n < 2:
+        return order
+    lo, hi = keys.min(), keys.max()
+    span = np.uint64(hi) - np.uint64(lo)  # modular: the exact span even across the sign
+    shifted = np.empty(n, dtype=np.uint64)
+    for i in range(n):
+        shifted[i] = np.uint64(keys[i]) - np.uint64(lo)
+    buckets = 1 << _RADIX_BITS
+    mask = np.uint64(buckets - 1)
+    count = np.empty(buckets, dtype=np.int64)
+    spare = np.empty(n, dtype=np.int64)
+    shift = np.uint64(0)
+    while shift < 64 and (span >> shift) != 0:
+        count[:] = 0
+        for i in range(n):
+            count[(shifted[i] >> shift) & mask] += 1
+        total = 0
+        for b in range(buckets):
+            c = count[b]
+            count[b] = total
+            total += c
+        for j in range(n):
+            i = order[j]
+            b = (shifted[i] >> shift) & mask
+            spare[count[b]] = i
+            count[b] += 1
+        order, spare = spare, order
+        shift += np.uint64(_RADIX_BITS)
+    return order
+
+
+@numba.njit(cache=True, nogil=True)
+def _unique_kernel(keys: Array, order: Array) -> tuple[Array, Array]:  # pragma: no cover - compiled
+    # walk the keys in sorted order: a new cell at every change of key (np.unique's result, any sort order)
+    n = len(keys)
+    unique = np.empty(n, dtype=np.int64)
+    inverse = np.empty(n, dtype=np.int64)
+    c = -1
+    for j in range(n):
+        i = order[j]
+        if c < 0 or keys[i] != unique[c]:
+            c += 1
+            unique[c] = keys[i]
+        inverse[i] = c
+    return unique[: c + 1].copy(), inverse
 
 
 @numba.njit(cache=True, nogil=True)
@@ -209,7 +254,7 @@ def _merge_kernel(
     d_v: float,
     bins: int,
 ) -> tuple[Array, Array, Array, Array, Array]:  # pragma: no cover - compiled; checked against numpy
-    # cells._merge on the kept rows: keys, unique cells, per-cell sums (np.bincount's order), means
+    # cells.merge on the kept rows: keys, unique cells, per-cell sums (np.bincount's order), means
     n = len(keep)
     key = np.empty(n, dtype=np.int64)
     for j in range(n):
@@ -222,10 +267,7 @@ def _merge_kernel(
             i_v = np.int64(0)
         elif i_v > bins - 1:
             i_v = np.int64(bins - 1)
-        k = i_r << (_AZIMUTH_BITS + _ELEVATION_BITS + _DOPPLER_BITS)
-        k |= (i_a + _OFFSET_A) << (_ELEVATION_BITS + _DOPPLER_BITS)
-        k |= (i_e + _OFFSET_E) << _DOPPLER_BITS
-        key[j] = k | i_v
+        key[j] = pack_key(i_r, i_a, i_e, i_v)
     unique, inv = _unique_kernel(key, radix_order(key))
     c = len(unique)
     sums = np.zeros((6, c))

@@ -8,7 +8,7 @@ Pipeline of one scan (each step a pure function of arrays, see its module):
  2. surface patches: RCS by class and incidence, radar equation, exact velocity, v_r (scatterers, detection);
  3. direct scatterers with range spread; ghosts by the image method, double bounce, underbody (multipath);
  4. coverage: range limits, azimuth FoV, range-dependent elevation FoV, blind sectors (measurement);
- 5. Doppler aliasing, resolution-cell merge (measurement.alias, cells.merge);
+ 5. Doppler aliasing, resolution-cell merge (scan_cells.covered_cells with 4; numpy: alias, cells.merge);
  6. Swerling fluctuation + CA-CFAR per cell, peak search (cells.local_maxima), false alarms (detection);
  7. interference on direct detections of actors (multipath.interference);
  8. SNR-dependent measurement noise, Doppler aliasing of the noisy value (measurement.measure);

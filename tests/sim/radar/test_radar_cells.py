@@ -1,16 +1,45 @@
-"""Resolution cells and peak search: merging, separation, power-weighted means, aliasing, accuracy."""
+"""Resolution cells and peak search: merging, separation, power-weighted means, aliasing, accuracy.
 
+The merges run through the scan's compiled coverage and merge (sim.radar.scan_cells.covered_cells, the code
+a scan runs), each checked equal bit for bit to its numpy reference (covered_cells_numpy, cells.merge)."""
+
+import numba
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sim.radar import RadarConfig
-from sim.radar import cells as cells_module
-from sim.radar.cells import Cells, cell_indices, local_maxima, local_maxima_numpy, merge, merge_numpy, pack
+from sim.radar.cells import Cells, cell_indices, local_maxima, local_maxima_numpy, pack, pack_key
 from sim.radar.measurement import accuracy_factor, alias, directions_of, geometry_of, in_coverage
+from sim.radar.scan_cells import covered_cells, covered_cells_numpy
+from sim.radar.scatterers import Scatterers, SensorState
 
 CFG = RadarConfig()
 D_SIN = np.deg2rad(CFG.azimuth_resolution_deg)
+AT_ORIGIN = SensorState(0.0, np.eye(4), np.zeros(3), np.eye(4))  # sensor frame = world frame
+
+
+def merged_all(config, keep_all, r, u, v, snr):
+    """The cells of returns at range r (N,) along unit u (N, 3), Doppler v (N,), SNR (N,): the compiled
+    merge of a scan at the origin (covered_cells), equal bit for bit to its numpy reference; with keep_all,
+    every return covered."""
+    n = len(r)
+    sc = Scatterers(r[:, None] * u, v, snr, np.zeros(n, np.uint8), np.arange(n, dtype=np.int64))
+    (keep, got), (keep_ref, want) = (
+        covered_cells(config, AT_ORIGIN, sc),
+        covered_cells_numpy(config, AT_ORIGIN, sc),
+    )
+    assert keep.tobytes() == keep_ref.tobytes()
+    assert not keep_all or len(keep) == n
+    for name in Cells.__dataclass_fields__:
+        a, b = getattr(got, name), getattr(want, name)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name  # signed zeros and NaNs included
+    return got
+
+
+def merge(config, r, u, v, snr):
+    """`merged_all` of returns that are all inside the coverage."""
+    return merged_all(config, True, r, u, v, snr)
 
 
 def two_targets(r0, az0, d_range, d_az, v=3.0):
@@ -30,7 +59,8 @@ def two_targets(r0, az0, d_range, d_az, v=3.0):
 def test_returns_merge_iff_they_share_a_cell_and_never_when_a_cell_apart(phase, frac, r0):
     """Range separation `frac` cells at a random grid phase: same cell -> one detection, > 1 cell -> two."""
     start = (np.floor(r0 / CFG.range_resolution_m) + phase) * CFG.range_resolution_m
-    r, u, v, snr = two_targets(start, 0.01, frac * CFG.range_resolution_m, 0.0)
+    r, u, v, snr = two_targets(start, 0.0, frac * CFG.range_resolution_m, 0.0)  # boresight: ranges exact
+    assert np.all(np.linalg.norm(r[:, None] * u, axis=1) == r)
     cells = merge(CFG, r, u, v, snr)
     same = np.floor(r[0] / CFG.range_resolution_m) == np.floor(r[1] / CFG.range_resolution_m)
     assert len(cells) == (1 if same else 2)
@@ -199,7 +229,7 @@ def test_side_by_side_targets_at_one_range_and_speed_merge_or_separate_end_to_en
         assert seen == {1, 2}
 
 
-def test_compiled_cell_merge_equals_the_numpy_reference_bit_for_bit():
+def test_compiled_cell_merge_of_crowded_cells_equals_the_numpy_reference_bit_for_bit():
     # many returns per cell (a few ranges and angles), equal SNRs (the dominant's tie-break), float sums
     rng = np.random.default_rng(9)
     n = 20000
@@ -208,26 +238,36 @@ def test_compiled_cell_merge_equals_the_numpy_reference_bit_for_bit():
     u = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     v = rng.integers(-5, 5, n) * 0.3 * CFG.doppler_resolution_mps
     snr = np.where(rng.random(n) < 0.5, rng.integers(1, 4, n).astype(float), rng.random(n) * 3.0)
-    compiled, reference = merge(CFG, r, u, v, snr), merge_numpy(CFG, r, u, v, snr)
-    assert len(reference) < n / 5  # cells hold several returns each
-    for name in Cells.__dataclass_fields__:
-        np.testing.assert_array_equal(getattr(compiled, name), getattr(reference, name), err_msg=name)
+    cells = merged_all(RadarConfig(prune_snr_db=-60.0), True, r, u, v, snr)  # asserts the bits
+    assert len(cells) < n / 5  # cells hold several returns each
+    assert cells.count.max() > 100
 
 
-def test_compiled_cells_of_returns_equal_numpy_on_edges_and_beyond_the_doppler_range():
-    # values on cell edges (exact multiples), either side of them, negative angles, Doppler beyond +-v_max
+@numba.njit(cache=False)
+def _packed(indices):  # pragma: no cover - compiled
+    out = np.empty(len(indices), dtype=np.int64)
+    for i in range(len(indices)):
+        out[i] = pack_key(indices[i, 0], indices[i, 1], indices[i, 2], indices[i, 3])
+    return out
+
+
+def test_the_compiled_key_packing_is_the_numpy_packing_over_the_whole_index_ranges():
     rng = np.random.default_rng(4)
     n = 5000
-    edges = rng.integers(-40, 40, n).astype(float)
-    r = np.abs(edges) * CFG.range_resolution_m + rng.choice([0.0, 1e-12, -1e-12], n)
-    sin_az = edges * np.deg2rad(CFG.azimuth_resolution_deg) + rng.choice([0.0, 1e-15], n)
-    el = -edges * np.deg2rad(CFG.elevation_resolution_deg) * 0.1
-    v = rng.uniform(-3.0, 3.0, n) * CFG.v_max_mps
-    compiled, reference = cells_module._keys_compiled, cells_module._keys_numpy
-    (got, got_cell), (want, want_cell) = compiled(CFG, r, sin_az, el, v), reference(CFG, r, sin_az, el, v)
-    assert got.dtype == want.dtype == got_cell.dtype == want_cell.dtype == np.int64
-    np.testing.assert_array_equal(got, want)
-    np.testing.assert_array_equal(got_cell, want_cell)
-    assert len(want) < n / 2 and np.all(np.diff(want) > 0)  # shared cells; keys strictly increasing
-    doppler = want & ((1 << 17) - 1)
-    assert doppler.min() == 0 and doppler.max() == CFG.doppler_bins - 1  # both clips exercised
+    idx = np.column_stack(
+        [
+            rng.integers(0, CFG.range_bins, n),
+            rng.integers(-(1 << 11), 1 << 11, n),  # the 12-bit signed azimuth and elevation fields, whole
+            rng.integers(-(1 << 11), 1 << 11, n),
+            rng.integers(0, CFG.doppler_bins, n),
+        ]
+    )
+    lo, hi = -(1 << 11), (1 << 11) - 1
+    idx[:2] = [[0, lo, lo, 0], [CFG.range_bins, hi, hi, CFG.doppler_bins - 1]]  # the extremes
+    keys = pack(idx)
+    np.testing.assert_array_equal(_packed(idx), keys)
+    # the fields come back: range-major keys, each index in its own bits
+    back = np.column_stack(
+        [keys >> 41, ((keys >> 29) & 0xFFF) - (1 << 11), ((keys >> 17) & 0xFFF) - (1 << 11), keys & 0x1FFFF]
+    )
+    np.testing.assert_array_equal(back, idx)

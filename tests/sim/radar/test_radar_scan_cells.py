@@ -10,8 +10,8 @@ from scenarios.build import build
 from scenarios.spec import parse_scenario, read_toml_document, resolve_scenario_path
 from sim.motion import RigidMotion
 from sim.radar import RadarConfig, simulate
-from sim.radar.cells import Cells, radix_order
-from sim.radar.scan_cells import AZIMUTH_EDGE, covered_cells, covered_cells_numpy
+from sim.radar.cells import Cells
+from sim.radar.scan_cells import AZIMUTH_EDGE, covered_cells, covered_cells_numpy, radix_order
 from sim.radar.scatterers import Scatterers, sensor_state, sensor_states
 from sim.raycast import make_caster
 from sim.rig import truckscenes_rig
