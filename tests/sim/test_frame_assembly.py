@@ -36,4 +36,3 @@ def test_frame_equals_the_lidars_sweeps_concatenated(convoy):
     instance = sim.scene.instance_ids[np.concatenate([s.object_index for s in sweeps])]
     hit = np.concatenate([s.object_index for s in sweeps]) >= 0
     np.testing.assert_array_equal(truth.instance_id, np.where(hit, instance, 0))
-
