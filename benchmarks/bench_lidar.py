@@ -9,7 +9,7 @@ repetition times the raw cast and then `Simulator.lidar_frame` back to back (pai
 medians over repetitions and ratios against the raw cast of the same repetition.
 
 The frame is split into its parts by timing the functions that do them (wrapped for the run; the wall
-time during which any of a part's functions runs, so the lidars' detections on two threads count once):
+time during which any of a part's functions runs, so nested or overlapping calls count once):
 sweep generation (`sweep_rays`, `rig_sweeps`), Embree (every intersector call), float64 refinement
 (`_refine`), culling and transforms (the rest of `caster.cast`), detection (reflectivity, returns or
 `clear_returns`, `detect`),
@@ -58,8 +58,8 @@ PARTS = ("sweep", "cull+transform", "embree", "refine", "detection", "truth", "s
 
 
 class PartTimer:
-    """Wall seconds during which at least one wrapped function of a part runs, by part (the frame runs
-    its lidars' detections on two threads: their overlap counts once)."""
+    """Wall seconds during which at least one wrapped function of a part runs, by part (nested or
+    overlapping calls count once)."""
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = defaultdict(float)

@@ -39,10 +39,12 @@ depth still dims the hard target: it joins the beam's moment-matched Poisson dra
 The per-beam geometry (crossings, cells, depths, and their sums per beam over all plumes) runs in one
 pass of the numba kernel spray_kernel.sweep_plumes, which repeats the float operations of `_sweep_numpy`
 (per plume `_crossings_numpy`, then bincount) in the same order (bit-identical); the numpy functions
-here are its reference (`compiled=False`, or USE_COMPILED = False). The kernel takes three shortcuts that
+here are its reference (`compiled=False`, or USE_COMPILED = False). The kernel takes four shortcuts that
 change no result: it culls a beam whose horizontal path cannot reach a plume's bounding box, skips the
-cells of a crossing that stays beyond TRACK_TAIL_SIGMAS of every track (each of them would get 0.0), and
-decides an echo cell without its log where a log-free bound already decides it (`_drawn`). The
+cells of a crossing that stays beyond TRACK_TAIL_SIGMAS of every track (each of them would get 0.0),
+decides an echo cell without its log where a log-free bound already decides it (`_drawn`), and drops a
+candidate echo cell once a bound of its score cannot beat the best (or its start equals the entry or the
+best's). The
 draws are numpy's in both, from the same Generator in the same order.
 """
 
@@ -806,7 +808,7 @@ def profile_echo(
     extinction weight e^(-2 alpha (r - e_j)) (the midpoint for a thin part, its near edge for a thick
     one; T_j^2 = e^(-2 (front + x_<j) - 2 alpha_atm r_j)), so the thin limit is the midpoint rule of the
     integral and the thick limit (pi / (2 S)) xi / r^2 (intensity up to pi / (2 S)). The peak is taken
-    over 2 M + 1 ranges spanning the cell (a quarter of a part apart): with theta = 2 pi R / (c tau_H),
+    over 2 M + 1 ranges spanning the cell (half a part apart): with theta = 2 pi R / (c tau_H),
     K = (1 + cos theta_0 cos theta_j + sin theta_0 sin theta_j) / 2 within the support, so each range and
     each part needs its own cosine and sine only; the sums over the parts by spray_kernel.peak_echo
     (compiled) or its numpy reference `_peak_echo_numpy`, the same floats."""

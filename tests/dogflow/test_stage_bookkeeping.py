@@ -1,5 +1,5 @@
-"""Bookkeeping shortcuts of stages 3, 7, 11 and 12 against straightforward forms computed here: CCL's
-radius pairs in (i, j) order, a few bounded "kdtree" queries answered by the grid, candidate rows
+"""Bookkeeping shortcuts of stages 3, 11 and 12 against straightforward forms computed here: CCL's
+radius pairs in (i, j) order, candidate rows
 deduplicated by (cluster, radar point) first, and stage 12's compiled per-point tables against their numpy
 reference (`propagation.USE_COMPILED = False`), bit for bit."""
 

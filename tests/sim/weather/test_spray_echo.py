@@ -15,7 +15,14 @@ from sim.rig import minimal_rig
 from sim.scene import SceneObject
 from sim.weather import Weather
 from sim.weather.particles import min_candidate_ratio
-from sim.weather.spray import plume_returns, track_plumes
+from sim.weather.spray import (
+    SprayOnBeams,
+    _sweep_compiled,
+    _sweep_numpy,
+    plume_returns,
+    plumes_by_source,
+    track_plumes,
+)
 from sim.weather.surface import SurfaceModel
 from tests.sim.scenes import box_asset, plane_asset, scene_of
 
@@ -128,3 +135,38 @@ def test_a_beam_far_from_the_cloud_gets_no_echo(origin, direction):
     assert not np.any(out.power_ratio > 0)
     # and the test's own integral agrees: below the detection floor (5 sigma of detection noise down)
     assert expected_echo(tracks, origin, direction)[0] < min_candidate_ratio(SPEC, DENSE.model)
+
+
+def test_the_compiled_placement_equals_the_numpy_reference_where_the_echo_cell_is_off_the_entry():
+    """Random beams in and around a truck's plume, many with a hard target, many whose echo cell is not the
+    entry cell (the candidates, their bounds and skips): both sweeps give every field bit for bit, and so do
+    the returns drawn from the same stream."""
+    scene = truck_scene()
+    tracks = track_plumes(scene, DENSE, 0.0)
+    plumes, sources = plumes_by_source(tracks)
+    rng = np.random.default_rng(7)
+    n = 6000
+    origins = np.column_stack([rng.uniform(-40, 0, n), rng.uniform(-14, 14, n), rng.uniform(0.2, 3.0, n)])
+    azimuth, elevation = rng.uniform(0, 2 * np.pi, n), rng.uniform(-0.2, 0.2, n)
+    directions = np.column_stack(
+        [np.cos(azimuth) * np.cos(elevation), np.sin(azimuth) * np.cos(elevation), np.sin(elevation)]
+    )
+    rays = LidarRays(origins, directions, np.zeros(n), np.zeros(n, np.int16))
+    limit = rng.uniform(2, 60, n)
+    limit[rng.random(n) < 0.4] = np.inf
+    found = [
+        find(SPEC, DENSE, plumes, scene, sources, rays, limit) for find in (_sweep_numpy, _sweep_compiled)
+    ]
+    for name in SprayOnBeams.__dataclass_fields__:
+        x, y = getattr(found[0], name), getattr(found[1], name)
+        assert x.dtype == y.dtype, name
+        np.testing.assert_array_equal(x, y, err_msg=name)
+    assert (found[0].echo_front_depth > 0).sum() > 200  # echo cells behind plume in front of them
+    assert found[0].hard.sum() > 1000
+    drawn = [
+        plume_returns(SPEC, DENSE, tracks, scene, rays, limit, 1e-4, np.random.default_rng(3), compiled)
+        for compiled in (False, True)
+    ]
+    assert len(drawn[0].ray) > 100 and (drawn[0].power_ratio > 0).any()
+    for name, value in vars(drawn[0]).items():
+        np.testing.assert_array_equal(value, getattr(drawn[1], name), err_msg=name)
