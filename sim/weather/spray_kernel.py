@@ -10,12 +10,12 @@ the two cells that meet there, the same float), and the normal CDF is a table in
 (`TAIL`, spray.normal_cdf). Library functions remain in two places: the one log, of the echo decision's
 Chernoff bound, decides a comparison with ln 1e-9, and the exp and expm1 of the echo cell's placement
 score compare candidates with each other, so a last-bit difference between numba's libm and numpy's
-could flip a near tie between two candidates (the equality tests have found none). `peak_echo` sums the soft echo's parts, their transcendentals taken in numpy
-by both paths. Four shortcuts leave every result as it is: `_cull` (a beam that cannot reach a plume's
-bounding box), `_beyond_tracks` (a crossing whose cells would all get 0.0), `_drawn` (the echo
-decision without its log where a bound decides it) and, in `_echo_cell`, a candidate dropped once a bound
-of its score cannot beat the best. The random draws stay in numpy (sim.weather.spray),
-from one Generator for both paths.
+could flip a near tie between two candidates (the equality tests have found none). `peak_echo` sums the
+soft echo's parts, their transcendentals taken in numpy by both paths. Four shortcuts leave every result
+as it is: `_cull` (a beam that cannot reach a plume's bounding box), `_beyond_tracks` (a crossing whose
+cells would all get 0.0), `_drawn` (the echo decision without its log where a bound decides it) and, in
+`_echo_cell`, a candidate dropped once a bound of its score cannot beat the best. The random draws stay in
+numpy (sim.weather.spray), from one Generator for both paths.
 """
 
 from __future__ import annotations
