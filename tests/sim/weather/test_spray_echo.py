@@ -46,6 +46,15 @@ def beams(origin, direction, n):
     return LidarRays(np.tile(np.asarray(origin, float), (n, 1)), d, np.zeros(n), np.zeros(n, np.int16))
 
 
+def sky_beams_through_the_plume(origin, direction, n):
+    """The truck's plume tracks and the returns of n sky beams (no hard target) from origin along
+    direction."""
+    scene = truck_scene()
+    tracks = track_plumes(scene, DENSE, 0.0)
+    rays, limit = beams(origin, direction, n), np.full(n, np.inf)
+    return tracks, plume_returns(SPEC, DENSE, tracks, scene, rays, limit, 0.0, np.random.default_rng(1))
+
+
 def documented_alpha(tracks, points):
     """(N,) alpha (1/m) of the plume at body-frame points (N, 3), as docs/weather.md writes it:
     3 c / (rho_p D), c = (m' / H) N(y; y_track, sigma_y(s)) below the settling top, 0.2 mm droplets."""
@@ -88,19 +97,7 @@ def expected_echo(tracks, origin, direction):
     ],
 )
 def test_the_echo_of_a_beam_across_a_plume_is_at_the_peak_of_its_received_power(origin, direction):
-    scene = truck_scene()
-    tracks = track_plumes(scene, DENSE, 0.0)
-    n = 300
-    out = plume_returns(
-        SPEC,
-        DENSE,
-        tracks,
-        scene,
-        beams(origin, direction, n),
-        np.full(n, np.inf),
-        0.0,
-        np.random.default_rng(1),
-    )
+    tracks, out = sky_beams_through_the_plume(origin, direction, n := 300)
     echoes = out.subset(out.power_ratio > 0)
     power, range_m = expected_echo(tracks, origin, direction)
     assert power > 0.3  # a cloud at the detection threshold's order, so every beam reports it
@@ -119,19 +116,7 @@ def test_the_echo_of_a_beam_across_a_plume_is_at_the_peak_of_its_received_power(
     ],
 )
 def test_a_beam_far_from_the_cloud_gets_no_echo(origin, direction):
-    scene = truck_scene()
-    tracks = track_plumes(scene, DENSE, 0.0)
-    n = 300
-    out = plume_returns(
-        SPEC,
-        DENSE,
-        tracks,
-        scene,
-        beams(origin, direction, n),
-        np.full(n, np.inf),
-        0.0,
-        np.random.default_rng(1),
-    )
+    tracks, out = sky_beams_through_the_plume(origin, direction, 300)
     assert not np.any(out.power_ratio > 0)
     # and the test's own integral agrees: below the detection floor (5 sigma of detection noise down)
     assert expected_echo(tracks, origin, direction)[0] < min_candidate_ratio(SPEC, DENSE.model)
