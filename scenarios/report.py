@@ -374,6 +374,20 @@ def _pivot(data: Data, metric: Metric, a: str, b: str) -> list[str]:
     return lines
 
 
+def _headline_table(data: Data, axis: str) -> list[str]:
+    """DoGFlow's headline metrics along one axis: dynamic EPE and IoU over all ranges, then per range bin."""
+    xs = data.values[axis]
+    rows = [DYNAMIC_EPE, DYNAMIC_IOU]
+    for b in (b for b in _bins(data) if b != "mean" and "summary" not in b):
+        rows.append(Metric(f"dynamic EPE {b} m (m)", "flow", "range-wise EPE", "all", "dynamic", b, False))
+        rows.append(Metric(f"dynamic IoU {b} m", "flow", "dynamic IoU", "all", "all", b))
+    lines = [f"| metric \\ {axis} | " + " | ".join(str(x) for x in xs) + " |", "|" + "---|" * (len(xs) + 1)]
+    for m in rows:
+        t = pooled(data, m, [axis])
+        lines.append(f"| {m.label} | " + " | ".join(_fmt(t.get((x,)), 3) for x in xs) + " |")
+    return lines
+
+
 def _stage_table(data: Data, axis: str) -> list[str]:
     xs = data.values[axis]
     lines = [f"| stage \\ {axis} | " + " | ".join(str(x) for x in xs) + " |", "|" + "---|" * (len(xs) + 1)]
@@ -426,6 +440,8 @@ def write_report(folder: Path, out: Path | None = None) -> Path:
             a, b = b, a
         for metric in (DYNAMIC_EPE, DYNAMIC_IOU):
             lines += [*_pivot(data, metric, a, b), ""]
+    if len(data.axes) == 1:  # two axes have their pivots above
+        lines += [*_headline_table(data, data.axes[0]), ""]
     for axis in data.axes[:1]:
         lines += [*_stage_table(data, axis), ""]
     lines += ["## Figures", ""]

@@ -95,3 +95,42 @@ def test_report_of_a_damaged_sweep_folder_is_one_line(tmp_path, capsys):
         write_report(tmp_path)
     assert main(["report", str(tmp_path)]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_a_one_axis_sweep_reports_its_headline_metrics_per_range_bin(tmp_path):
+    # weather only; range-wise EPE in two bins with counts 30 / 10 (count-weighted within a seed)
+    rows, cells = [], []
+    epe = {"clear": (0.2, 0.6), "rain": (0.4, 1.0)}  # (0-35, 35-50) for seed 0; seed 1 adds 0.1
+    for w in ("clear", "rain"):
+        for seed in (0, 1):
+            params = {"scenario": "s", "weather": w, "seed": seed, "preset": "paper", "key": f"{w}{seed}"}
+            for rbin, count, value in (("0-35", 30, epe[w][0]), ("35-50", 10, epe[w][1])):
+                labels = {"stage": "flow", "metric": "range-wise EPE", "class": "all", "motion": "dynamic"}
+                rows.append(
+                    {
+                        **params,
+                        "source": "flow",
+                        **labels,
+                        "range_bin": rbin,
+                        "count": count,
+                        "value": value + 0.1 * seed,
+                    }
+                )
+            cells.append({**params, "status": "done", "error": None, "simulate_s": 1.0, "dogflow_s": 1.0})
+    pq.write_table(pa.Table.from_pylist(rows), tmp_path / "results.parquet")
+    pq.write_table(pa.Table.from_pylist(cells), tmp_path / "cells.parquet")
+    sweep = {
+        "name": "t",
+        "description": "",
+        "axes": [{"name": "weather", "labels": ["clear", "rain"]}],
+        "seeds": [0, 1],
+        "frames": 2,
+        "presets": ["paper"],
+    }
+    (tmp_path / "sweep.json").write_text(json.dumps(sweep))
+    lines = write_report(tmp_path).read_text().splitlines()
+    assert "| metric \\ weather | clear | rain |" in lines
+    # mean over seeds of 0.2 and 0.3 -> 0.25 (range 0.2-0.3); rain 35-50: 1.0 and 1.1 -> 1.05
+    assert "| dynamic EPE 0-35 m (m) | 0.250 (0.200–0.300) | 0.450 (0.400–0.500) |" in lines
+    assert "| dynamic EPE 35-50 m (m) | 0.650 (0.600–0.700) | 1.050 (1.000–1.100) |" in lines
+    assert any(line.startswith("| dynamic IoU |") for line in lines)
