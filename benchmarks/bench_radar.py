@@ -45,6 +45,7 @@ from scenarios.build import build
 from scenarios.spec import parse_scenario, read_toml_document, resolve_scenario_path
 from sim.radar import RadarConfig, simulate_radars
 from sim.radar.simulate import rig_rays
+from sim.radar.streams import generator_for
 from sim.raycast import make_caster
 from sim.raycast.embree import THREADS
 from sim.rig import Rig, truckscenes_rig
@@ -140,7 +141,7 @@ class _FanCaster:
 
 
 def frame_rng(k: int, radar: int, stream: int) -> np.random.Generator:
-    return np.random.default_rng([0, k, radar, stream])
+    return generator_for([0, k, radar, stream])  # as the Simulator seeds them
 
 
 def run_frames(

@@ -39,6 +39,7 @@ from sim.lidar import (
 from sim.materials import reflectivity_of
 from sim.motion import PosesAt, time_groups
 from sim.radar import RadarConfig, simulate_radars
+from sim.radar.streams import generator_for
 from sim.raycast import RayHits, make_caster
 from sim.raycast.base import EgoFrameRays
 from sim.rig import MountedLidar, Rig
@@ -169,8 +170,9 @@ class Simulator:
         return round(t_s * 1e6)
 
     def rng(self, k: int, sensor: int, stream: int = 0) -> np.random.Generator:
-        """Generator of frame k, sensor index (lidars 0.., radars 100..), and a stream per model."""
-        return np.random.default_rng([self.seed, k, sensor, stream])
+        """Generator of frame k, sensor index (lidars 0.., radars 100..), and a stream per model:
+        np.random.default_rng([seed, k, sensor, stream]), seeded by the cheaper `generator_for`."""
+        return generator_for([self.seed, k, sensor, stream])
 
     def _surface_clutter(
         self, index: int, k: int, rays, hits, reflectivity: Array
