@@ -107,14 +107,21 @@ class Kinematics:
         return self.velocity_mps[object_index] + spin
 
 
-def kinematics_at(scene: Scene, times_s: Array) -> list[Kinematics]:
-    """Kinematics of all objects at each of T times (one entry per time); one motion call per actor."""
+def kinematics_at(scene: Scene, times_s: Array, objects: Array | None = None) -> list[Kinematics]:
+    """Kinematics of all objects at each of T times (one entry per time); one motion call per actor.
+
+    objects: indices of the objects whose rows are read (those the rays hit), or None for all; the rows of
+    the other moving objects stay zero (nothing reads them), so their motion calls are skipped."""
     times = np.atleast_1d(np.asarray(times_s, dtype=np.float64))
     k = len(scene.objects)
     centre = np.zeros((len(times), k, 3))
     velocity = np.zeros((len(times), k, 3))
     omega = np.zeros((len(times), k, 3))
-    for index in scene.moving_indices:
+    moving = scene.moving_indices
+    if objects is not None:
+        read = set(np.asarray(objects).tolist())
+        moving = [i for i in moving if i in read]
+    for index in moving:
         motion = scene.objects[index].motion
         assert motion is not None
         centre[:, index] = motion.center_m(times)

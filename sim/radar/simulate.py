@@ -473,7 +473,10 @@ def rig_scans(
         return []
     rays = rig_rays(scene, rig, frame_time_s, configs)
     hits = cast_fans(caster, rays)
-    kins = kinematics_at(scene, np.array([st.scan_time_s for st in rays.states]))
+    times = np.array([st.scan_time_s for st in rays.states])
+    # compiled path: the motion of the objects hit only (no other kinematics row is read)
+    hit_objects = np.unique(hits.object_index[hits.hit]) if USE_COMPILED else None
+    kins = kinematics_at(scene, times, hit_objects)
     returns: list[SurfaceReturns | None] = [None] * len(configs)
     if USE_COMPILED and all(c == configs[0] for c in configs):  # one fan: the patches of all radars at once
         returns = list(

@@ -12,7 +12,7 @@ from sim.motion import RigidMotion
 from sim.radar import RadarConfig, simulate
 from sim.radar.cells import Cells
 from sim.radar.scan_cells import AZIMUTH_EDGE, covered_cells, covered_cells_numpy, radix_order
-from sim.radar.scatterers import Scatterers, sensor_state, sensor_states
+from sim.radar.scatterers import Scatterers, kinematics_at, sensor_state, sensor_states
 from sim.raycast import make_caster
 from sim.rig import truckscenes_rig
 
@@ -159,3 +159,23 @@ def test_the_rigs_sensor_states_from_one_motion_call_equal_each_radars_own(ego):
         for field in ("world_T_sensor", "velocity_mps", "world_T_ego"):
             _same_bits(getattr(got, field), getattr(want, field), field)
         assert np.linalg.norm(want.velocity_mps) > 1.0  # a moving ego
+
+
+def test_kinematics_of_the_hit_objects_only_equal_the_full_rows_there_and_are_never_read_elsewhere():
+    """The compiled rig computes the motion of the objects its rays hit only: those rows equal the full
+    kinematics bit for bit, the skipped moving objects (highway_convoy has some no radar sees, so the rig
+    test above runs through the skip) are zero and no ray hit them."""
+    scene = build(parse_scenario(read_toml_document(resolve_scenario_path("highway_convoy")), "c")).scene
+    rig, cfg = truckscenes_rig(), RadarConfig()
+    rays = simulate.rig_rays(scene, rig, 0.1, [cfg] * len(rig.radars))
+    hits = simulate.cast_fans(make_caster(scene), rays)
+    hit = np.unique(hits.object_index[hits.hit])
+    times = np.array([st.scan_time_s for st in rays.states])
+    skipped = sorted(set(scene.moving_indices) - set(hit.tolist()))
+    assert skipped and set(hit.tolist()) & set(scene.moving_indices)  # both kinds of moving object
+    for full, part in zip(kinematics_at(scene, times), kinematics_at(scene, times, hit), strict=True):
+        for field in ("centre_m", "velocity_mps", "angular_velocity_radps"):
+            a, b = getattr(part, field), getattr(full, field)
+            _same_bits(a[hit], b[hit], field)
+            assert not a[skipped].any(), field
+        assert np.abs(full.centre_m[skipped]).sum(axis=1).all()  # the skipped rows are real motion in full
