@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from scipy import special
 
 from sim.materials import RadarClass
 from sim.radar.config import RadarConfig
@@ -350,6 +351,187 @@ def rain_alarm_cells(
     return rows[alarm], c[alarm]
 
 
+RAIN_SAMPLER = "thinned"
+"""How `rain_clutter` draws the rain alarms of a scan (same law, different draws): "thinned" (default) draws
+only the alarms, O(alarms) per scan (`thinned_rain_alarms`); "per_cell" is the numpy reference, one texture
+value and one uniform per live cell (`per_cell_rain_alarms`)."""
+RAIN_SAMPLERS = ("thinned", "per_cell")
+
+RAIN_QUADRATURE_NODES = 32
+"""Gauss-Laguerre nodes of the alarm probability's expectation over the texture (`rain_alarm_probability`):
+relative error < 1e-12 at k = 4 and < 2e-10 at k = 1.5 on the default radar's cells (tested against an
+adaptive integral)."""
+RAIN_THINNING_CLASSES = 24
+"""Probability classes of the thinning (`RainAlarmLaw`): class j holds the cells with p_max 2^-(j+1) < p <=
+p_max 2^-j, the last one every smaller p."""
+RAIN_THINNING_FLOOR = 1e-12
+"""Least candidate rate of a class (its bound: max(class max, floor)): keeps the geometric skips in int64."""
+RAIN_TEXTURE_PIECES = 128
+"""Pieces of the texture's envelope (`rain_alarm_textures`), equal in x on [0, x_max], S(x_max) = 1e-20."""
+
+
+@dataclass(frozen=True, eq=False)
+class RainAlarmLaw:
+    """What the thinned sampler needs of a rain grid's M live cells at one texture shape k (read-only).
+
+    probability (M,): p_i = E_X[max(P(c_i X, c_ref_i) - P_fa, 0)], the chance that cell i adds an alarm in
+    a scan. order (K,): the cells with p > 0 (indices into grid.live), by class, in grid order within one.
+    class_start (J + 1,): class j is order[class_start[j]:class_start[j + 1]]. class_bound (J,): its
+    candidate rate, >= every p in it. class_batch (J,): geometric skips drawn per class at once (mean number
+    of candidates + 8 sd + 8). texture_x (B + 1,) and texture_survival (B + 1,): the envelope's breakpoints
+    and Gamma(k, 1 / k) survival function S there (empty when k = inf).
+    """
+
+    texture_shape: float
+    probability: Array
+    order: Array
+    class_start: Array
+    class_bound: Array
+    class_batch: Array
+    texture_x: Array
+    texture_survival: Array
+
+
+def rain_alarm_probability(
+    config: RadarConfig, cnr: Array, reference_cnr: Array, texture_shape: float
+) -> Array:
+    """(M,) probability that a rain cell (c, c_ref) (M,) adds an alarm: E_X[q(X)], X ~ Gamma(k, 1 / k),
+    q(x) = max(rain_false_alarm_probability(c x, c_ref) - P_fa, 0) (q(1) when k = inf).
+
+    q is 0 up to x0 = c_ref / c (where c x = c_ref) and smooth above, so the integral starts at x0:
+    x = x0 + s / k turns it into int_0^inf e^-s h(s) ds with h(s) = g(x) e^(k (x - x0)) q(x) / k, g the
+    Gamma density, by RAIN_QUADRATURE_NODES-point Gauss-Laguerre, in chunks of cells."""
+    c, ref = np.asarray(cnr, float), np.asarray(reference_cnr, float)
+    p_fa = config.false_alarm_probability
+    if not np.isfinite(texture_shape):
+        return np.maximum(rain_false_alarm_probability(config, c, ref) - p_fa, 0.0)
+    k = float(texture_shape)
+    s, w = special.roots_genlaguerre(RAIN_QUADRATURE_NODES, 0.0)
+    log_norm = k * np.log(k) - special.gammaln(k)
+    out = np.empty(len(c))
+    step = 1 << 15
+    for lo in range(0, len(c), step):
+        cc, rr = c[lo : lo + step, None], ref[lo : lo + step, None]
+        x0 = rr / cc
+        x = x0 + s / k
+        density = np.exp(log_norm + (k - 1.0) * np.log(x) - k * x0)  # g(x) e^(k (x - x0))
+        q = np.maximum(rain_false_alarm_probability(config, cc * x, rr) - p_fa, 0.0)
+        out[lo : lo + step] = (density * q) @ (w / k)
+    return out
+
+
+def rain_alarm_law(config: RadarConfig, grid: RainCells, texture_shape: float) -> RainAlarmLaw:
+    """The thinned sampler's law of the live cells of `grid` (`RainAlarmLaw`), computed afresh."""
+    p = rain_alarm_probability(config, grid.live_cnr, grid.live_reference, texture_shape)
+    alive = np.flatnonzero(p > 0.0)
+    p_max = float(np.max(p, initial=0.0))
+    with np.errstate(divide="ignore"):
+        level = np.floor(np.log2(p_max / p[alive])) if len(alive) else np.zeros(0)
+    cls = np.clip(level, 0, RAIN_THINNING_CLASSES - 1).astype(np.int64)
+    order = alive[np.argsort(cls, kind="stable")]
+    counts = np.bincount(cls, minlength=RAIN_THINNING_CLASSES)
+    start = np.concatenate([[0], np.cumsum(counts)])
+    keep = np.flatnonzero(counts > 0)
+    bound = np.array([max(float(p[order[start[j] : start[j + 1]]].max()), RAIN_THINNING_FLOOR) for j in keep])
+    start = np.concatenate([start[keep], [start[-1]]])
+    mean = counts[keep] * bound
+    batch = np.ceil(mean + 8.0 * np.sqrt(mean) + 8.0).astype(np.int64)
+    if np.isfinite(texture_shape):
+        k = float(texture_shape)
+        x_max = float(special.gammainccinv(k, 1e-20)) / k
+        x = np.linspace(0.0, x_max, RAIN_TEXTURE_PIECES + 1)
+        survival = special.gammaincc(k, k * x)
+    else:
+        x = survival = np.zeros(0)
+    law = RainAlarmLaw(float(texture_shape), p, order, start, bound, batch, x, survival)
+    for name in RainAlarmLaw.__dataclass_fields__:
+        value = getattr(law, name)
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+    return law
+
+
+@lru_cache(maxsize=16)
+def rain_alarm_law_cached(config: RadarConfig, rain_rate_mmph: float, texture_shape: float) -> RainAlarmLaw:
+    """`rain_alarm_law` of the cached grid, kept per (configuration, rain rate, texture shape)."""
+    return rain_alarm_law(config, rain_cells_cached(config, rain_rate_mmph), texture_shape)
+
+
+def thinned_rain_alarms(law: RainAlarmLaw, rng: np.random.Generator) -> Array:
+    """(A,) ascending indices into grid.live of the cells that alarm in one scan: independent Bernoulli(p_i).
+
+    Per class j (bound b_j), the candidates are the successes of a Bernoulli(b_j) sequence over its cells,
+    found by geometric skips; a candidate i is kept with probability p_i / b_j (exact thinning). Draws: one
+    geometric array of class_batch[j] skips per class (all classes at once, class order); then, for every
+    class whose skips ended before its last cell, class_batch[j] more (class order, repeated until none);
+    then one uniform per candidate (class order, ascending position)."""
+    n_class = len(law.class_bound)
+    size = law.class_start[1:] - law.class_start[:-1]
+    skips = rng.geometric(np.repeat(law.class_bound, law.class_batch))
+    ends = np.cumsum(law.class_batch)
+    positions = np.split(np.cumsum(skips) - 1, ends[:-1])
+    before = np.concatenate([[0], np.cumsum(skips)[ends[:-1] - 1]])
+    parts = [positions[j] - before[j] for j in range(n_class)]
+    while True:
+        short = [j for j in range(n_class) if parts[j][-1] < size[j] - 1]
+        if not short:
+            break
+        for j in short:
+            more = parts[j][-1] + np.cumsum(rng.geometric(law.class_bound[j], law.class_batch[j]))
+            parts[j] = np.concatenate([parts[j], more])
+    picked = [law.order[law.class_start[j] + part[part < size[j]]] for j, part in enumerate(parts)]
+    candidate = np.concatenate(picked) if picked else np.zeros(0, np.int64)
+    bound = np.repeat(law.class_bound, [len(x) for x in picked])
+    u = rng.random(len(candidate))
+    return np.sort(candidate[u * bound < law.probability[candidate]])
+
+
+def rain_alarm_textures(
+    config: RadarConfig, law: RainAlarmLaw, cnr: Array, reference_cnr: Array, rng: np.random.Generator
+) -> Array:
+    """(A,) textures X of A alarm cells (c, c_ref) (A,): X has the density g(x) q(x) / p (g the Gamma(k,
+    1 / k) density, q as in `rain_alarm_probability`), drawn exactly by rejection.
+
+    Envelope: q is increasing, so on the piece [x_j, x_j+1] of law.texture_x it is at most q(x_j+1), and at
+    most 1 - P_fa beyond the last point; a try picks a piece with probability proportional to that bound
+    times the piece's Gamma mass, draws X from the Gamma law within the piece (inverse survival function) and
+    keeps it with probability q(X) / bound. Draws: per round, one (pending, 3) uniform array (piece, X,
+    acceptance) for the alarms not yet drawn, in their order, until none is left."""
+    k, p_fa = law.texture_shape, config.false_alarm_probability
+    c, ref = np.asarray(cnr, float), np.asarray(reference_cnr, float)
+    x, survival = law.texture_x, law.texture_survival
+    law_hi = rain_false_alarm_probability(config, c[:, None] * x[None, 1:], ref[:, None])
+    q_hi = np.maximum(law_hi - p_fa, 0.0)
+    bound = np.concatenate([q_hi, np.full((len(c), 1), 1.0 - p_fa)], axis=1)  # (A, B + 1)
+    mass = np.concatenate([survival[:-1] - survival[1:], survival[-1:]])  # (B + 1,)
+    upper = np.concatenate([survival[:-1], survival[-1:]])  # S at each piece's lower end
+    lower = np.concatenate([survival[1:], [0.0]])
+    cumulative = np.cumsum(bound * mass, axis=1)
+    out = np.empty(len(c))
+    pending = np.arange(len(c))
+    while len(pending):
+        u = rng.random((len(pending), 3))
+        cum = cumulative[pending]
+        piece = np.minimum((cum < u[:, :1] * cum[:, -1:]).sum(axis=1), len(mass) - 1)
+        s = lower[piece] + u[:, 1] * (upper[piece] - lower[piece])
+        draw = special.gammainccinv(k, s) / k
+        q = np.maximum(rain_false_alarm_probability(config, c[pending] * draw, ref[pending]) - p_fa, 0.0)
+        ok = u[:, 2] * bound[pending, piece] < q
+        out[pending[ok]] = draw[ok]
+        pending = pending[~ok]
+    return out
+
+
+def per_cell_rain_alarms(
+    config: RadarConfig, grid: RainCells, texture_shape: float, rng: np.random.Generator
+) -> tuple[Array, Array]:
+    """The reference sampler: (A,) ascending indices into grid.live of the alarm cells and (A,) their c X.
+    Draws: one texture value per live cell (none when k = inf) and one uniform per live cell (grid order)."""
+    m = len(grid.live)
+    texture = rng.gamma(texture_shape, 1.0 / texture_shape, m) if np.isfinite(texture_shape) else 1.0
+    return rain_alarm_cells(config, grid, texture, rng.random(m))
+
+
 def rain_clutter(
     config: RadarConfig,
     rain_rate_mmph: float,
@@ -362,18 +544,28 @@ def rain_clutter(
     Rain is not homogeneous from cell to cell: each cell's reflectivity is eta X with a texture
     X ~ Gamma(k, 1 / k) (compound-Gaussian clutter, K-distributed amplitude; k = texture_shape, inf = none),
     while the CFAR window averages the texture out. Noise false alarms (P_fa per cell) are drawn by
-    `false_alarms`; a rain cell adds one with probability max(rain_false_alarm_probability(c X, c_ref) -
-    P_fa, 0). Draws: one texture value and one uniform per cell with c > 1e-3 (grid order), then per
-    alarm the CFAR reference and the excess power.
-    """
+    `false_alarms`; a rain cell adds one with probability q(X) = max(rain_false_alarm_probability(c X,
+    c_ref) - P_fa, 0). As X is independent from cell to cell, the cells alarm independently with probability
+    p_i = E_X[q(X)], and an alarm cell's texture has the density g(x) q(x) / p_i. RAIN_SAMPLER chooses the
+    draws of this law: "thinned" draws the alarm cells (`thinned_rain_alarms`), then their textures
+    (`rain_alarm_textures`, in grid order); "per_cell" one texture and one uniform per live cell
+    (`per_cell_rain_alarms`). Then, either way, per alarm in grid order the CFAR reference (A Gamma draws)
+    and the excess power (A exponential draws)."""
+    if RAIN_SAMPLER not in RAIN_SAMPLERS:
+        raise ValueError(f"RAIN_SAMPLER is {RAIN_SAMPLER!r}; allowed: {', '.join(RAIN_SAMPLERS)}")
     if rain_rate_mmph <= 0 or not config.false_alarms:
         z = np.zeros(0)
         return FalseAlarms(z, z, z, z, z)
     grid = rain_cells_cached(config, rain_rate_mmph)
-    cells = grid.live
-    texture = rng.gamma(texture_shape, 1.0 / texture_shape, len(cells)) if np.isfinite(texture_shape) else 1.0
-    chosen, c = rain_alarm_cells(config, grid, texture, rng.random(len(cells)))
-    hit = cells[chosen]
+    if RAIN_SAMPLER == "per_cell":
+        chosen, c = per_cell_rain_alarms(config, grid, texture_shape, rng)
+    else:
+        law = rain_alarm_law_cached(config, rain_rate_mmph, float(texture_shape))
+        chosen = thinned_rain_alarms(law, rng)
+        c = grid.live_cnr[chosen]
+        if np.isfinite(texture_shape):
+            c = c * rain_alarm_textures(config, law, c, grid.live_reference[chosen], rng)
+    hit = grid.live[chosen]
     ir, ia, ie = np.unravel_index(hit, grid.cnr.shape)
     n = config.cfar_reference_cells
     ref = rng.gamma(n, 1.0, len(hit)) * (1.0 + grid.live_reference[chosen])
