@@ -52,12 +52,20 @@ def test_the_cached_rain_grid_equals_a_fresh_one_and_is_read_only():
     np.testing.assert_array_equal(cached.live, np.flatnonzero(fresh.cnr.ravel() > 1e-3))
 
 
-def test_rain_clutter_from_the_cache_equals_the_uncached_clutter_draw_for_draw(monkeypatch):
+@pytest.mark.parametrize("sampler", detection.RAIN_SAMPLERS)
+def test_rain_clutter_from_the_cache_equals_the_uncached_clutter_draw_for_draw(monkeypatch, sampler):
+    monkeypatch.setattr(detection, "RAIN_SAMPLER", sampler)
     rate = 50.0
     rain_cells_cached.cache_clear()
+    detection.rain_alarm_law_cached.cache_clear()
     cold = rain_clutter(RAIN_CONFIG, rate, V_SENSOR, np.random.default_rng(7))
     warm = rain_clutter(RAIN_CONFIG, rate, V_SENSOR, np.random.default_rng(7))
     monkeypatch.setattr(detection, "rain_cells_cached", rain_cells)  # every scan builds its grid afresh
+    monkeypatch.setattr(  # and its alarm law
+        detection,
+        "rain_alarm_law_cached",
+        lambda config, rate, k: detection.rain_alarm_law(config, rain_cells(config, rate), k),
+    )
     uncached = rain_clutter(RAIN_CONFIG, rate, V_SENSOR, np.random.default_rng(7))
     assert len(uncached) > 0  # enough alarms to compare
     _assert_same_alarms(cold, uncached)

@@ -30,7 +30,7 @@ V_SENSOR = np.array([22.0, 0.0, 0.0])
 
 
 def own_q(config, c, ref, x):
-    """max((1 + T (1 + c_ref) / (1 + c x))^-N - P_fa, 0), T = P_fa^(-1/N) - 1 (the CA-CFAR's own threshold)."""
+    """max((1 + T (1 + c_ref) / (1 + c x))^-N - P_fa, 0), T = P_fa^(-1/N) - 1 (the CA-CFAR's threshold)."""
     n, p_fa = config.cfar_reference_cells, config.false_alarm_probability
     t = p_fa ** (-1.0 / n) - 1.0
     return np.maximum((1.0 + t * (1.0 + ref) / (1.0 + c * x)) ** (-n) - p_fa, 0.0)
@@ -58,7 +58,8 @@ def test_alarm_probability_equals_an_adaptive_integral_over_the_texture(config, 
     c, ref = grid.live_cnr, grid.live_reference
     x0 = ref / c
     rng = np.random.default_rng(1)
-    rows = np.unique(np.r_[rng.integers(0, len(c), 25), np.argmin(x0), np.argmax(x0), np.argmax(c), np.argmin(c)])
+    extremes = [np.argmin(x0), np.argmax(x0), np.argmax(c), np.argmin(c)]
+    rows = np.unique(np.r_[rng.integers(0, len(c), 25), extremes])
     p = rain_alarm_probability(config, c[rows], ref[rows], k)
     log_norm = k * math.log(k) - math.lgamma(k)
     for i, value in zip(rows, p, strict=True):
@@ -84,7 +85,7 @@ def law():
 
 @pytest.fixture(scope="module")
 def draws(law):
-    """SCANS seeded scans of each sampler: per scan the alarm cells (indices into grid.live) and textures X."""
+    """SCANS seeded scans of each sampler: per scan its alarm cells (indices into grid.live), textures X."""
     grid, _p, _bin = law
     module_law = rain_alarm_law_cached(CONFIG, RATE, K)
     out = {}
@@ -106,7 +107,7 @@ def draws(law):
 
 
 def test_the_module_alarm_probabilities_equal_our_quadrature_on_every_cell(law):
-    grid, p, _bin = law
+    _grid, p, _bin = law
     module_p = rain_alarm_law_cached(CONFIG, RATE, K).probability
     np.testing.assert_allclose(module_p, p, rtol=1e-9, atol=0)
     assert p.sum() > 3.0  # enough alarms per scan to test the law
