@@ -288,12 +288,16 @@ def rain_cells_cached(config: RadarConfig, rain_rate_mmph: float) -> RainCells:
 def rain_radial_velocity_mps(cells: RainCells, rain_rate_mmph: float, sensor_velocity_mps: Array) -> Array:
     """(A, E) radial velocity (v_drop - v_sensor) . u of the drops in each cell direction, v_drop = (0, 0,
     -V_t) (sensor_velocity_mps (3,) in the sensor frame of a level radar)."""
+    a2, e2 = np.meshgrid(cells.azimuth_rad, cells.elevation_rad, indexing="ij")
+    relative = drop_velocity_mps(rain_rate_mmph) - np.asarray(sensor_velocity_mps, float)
+    return (directions_of(a2.ravel(), e2.ravel()) @ relative).reshape(a2.shape)
+
+
+def drop_velocity_mps(rain_rate_mmph: float) -> Array:
+    """(3,) velocity of the drops (0, 0, -V_t): at rest horizontally, falling at the fall speed V_t."""
     from sim.weather.radar import rain_fall_speed_mps
 
-    a2, e2 = np.meshgrid(cells.azimuth_rad, cells.elevation_rad, indexing="ij")
-    drop = np.array([0.0, 0.0, -rain_fall_speed_mps(rain_rate_mmph)])
-    relative = drop - np.asarray(sensor_velocity_mps, float)
-    return (directions_of(a2.ravel(), e2.ravel()) @ relative).reshape(a2.shape)
+    return np.array([0.0, 0.0, -rain_fall_speed_mps(rain_rate_mmph)])
 
 
 def rain_clutter_cells(
@@ -378,8 +382,10 @@ class RainAlarmLaw:
     a scan. order (K,): the cells with p > 0 (indices into grid.live), by class, in grid order within one.
     class_start (J + 1,): class j is order[class_start[j]:class_start[j + 1]]. class_bound (J,): its
     candidate rate, >= every p in it. class_batch (J,): geometric skips drawn per class at once (mean number
-    of candidates + 8 sd + 8). texture_x (B + 1,) and texture_survival (B + 1,): the envelope's breakpoints
-    and Gamma(k, 1 / k) survival function S there (empty when k = inf).
+    of candidates + 8 sd + 8); skip_class (S,) = each skip's class, S = sum of class_batch.
+    texture_x (B + 1,): the texture envelope's breakpoints; piece_mass, piece_upper, piece_lower (B + 1,):
+    the Gamma(k, 1 / k) mass of each piece (the last: beyond texture_x[-1]) and its survival function S at
+    the piece's lower and upper end (empty when k = inf).
     """
 
     texture_shape: float
@@ -388,8 +394,11 @@ class RainAlarmLaw:
     class_start: Array
     class_bound: Array
     class_batch: Array
+    skip_class: Array
     texture_x: Array
-    texture_survival: Array
+    piece_mass: Array
+    piece_upper: Array
+    piece_lower: Array
 
 
 def rain_alarm_probability(
@@ -436,14 +445,16 @@ def rain_alarm_law(config: RadarConfig, grid: RainCells, texture_shape: float) -
     start = np.concatenate([start[keep], [start[-1]]])
     mean = counts[keep] * bound
     batch = np.ceil(mean + 8.0 * np.sqrt(mean) + 8.0).astype(np.int64)
+    skip_class = np.repeat(np.arange(len(keep)), batch)
+    x = upper = lower = np.zeros(0)
     if np.isfinite(texture_shape):
         k = float(texture_shape)
-        x_max = float(special.gammainccinv(k, 1e-20)) / k
-        x = np.linspace(0.0, x_max, RAIN_TEXTURE_PIECES + 1)
+        x = np.linspace(0.0, float(special.gammainccinv(k, 1e-20)) / k, RAIN_TEXTURE_PIECES + 1)
         survival = special.gammaincc(k, k * x)
-    else:
-        x = survival = np.zeros(0)
-    law = RainAlarmLaw(float(texture_shape), p, order, start, bound, batch, x, survival)
+        upper, lower = survival, np.concatenate([survival[1:], [0.0]])
+    law = RainAlarmLaw(
+        float(texture_shape), p, order, start, bound, batch, skip_class, x, upper - lower, upper, lower
+    )
     for name in RainAlarmLaw.__dataclass_fields__:
         value = getattr(law, name)
         if isinstance(value, np.ndarray):
@@ -465,25 +476,30 @@ def thinned_rain_alarms(law: RainAlarmLaw, rng: np.random.Generator) -> Array:
     geometric array of class_batch[j] skips per class (all classes at once, class order); then, for every
     class whose skips ended before its last cell, class_batch[j] more (class order, repeated until none);
     then one uniform per candidate (class order, ascending position)."""
-    n_class = len(law.class_bound)
-    size = law.class_start[1:] - law.class_start[:-1]
-    skips = rng.geometric(np.repeat(law.class_bound, law.class_batch))
+    size = np.diff(law.class_start)
+    total = np.cumsum(rng.geometric(law.class_bound[law.skip_class]))
     ends = np.cumsum(law.class_batch)
-    positions = np.split(np.cumsum(skips) - 1, ends[:-1])
-    before = np.concatenate([[0], np.cumsum(skips)[ends[:-1] - 1]])
-    parts = [positions[j] - before[j] for j in range(n_class)]
-    while True:
-        short = [j for j in range(n_class) if parts[j][-1] < size[j] - 1]
-        if not short:
-            break
-        for j in short:
-            more = parts[j][-1] + np.cumsum(rng.geometric(law.class_bound[j], law.class_batch[j]))
-            parts[j] = np.concatenate([parts[j], more])
-    picked = [law.order[law.class_start[j] + part[part < size[j]]] for j, part in enumerate(parts)]
-    candidate = np.concatenate(picked) if picked else np.zeros(0, np.int64)
-    bound = np.repeat(law.class_bound, [len(x) for x in picked])
+    before = np.concatenate([[0], total[ends[:-1] - 1]])
+    cls, position = law.skip_class, total - before[law.skip_class] - 1  # position within the class's cells
+    last = position[ends - 1] if len(ends) else np.zeros(0, np.int64)
+    short = np.flatnonzero(last < size - 1)
+    if len(short):  # rare (8 sd): draw on for the classes not yet past their last cell
+        more_cls, more_position = [cls], [position]
+        while len(short):
+            for j in short:
+                more = last[j] + np.cumsum(rng.geometric(law.class_bound[j], law.class_batch[j]))
+                more_cls.append(np.full(len(more), j))
+                more_position.append(more)
+                last[j] = more[-1]
+            short = np.flatnonzero(last < size - 1)
+        cls, position = np.concatenate(more_cls), np.concatenate(more_position)
+        by_class = np.lexsort((position, cls))
+        cls, position = cls[by_class], position[by_class]
+    inside = position < size[cls]
+    cls = cls[inside]
+    candidate = law.order[law.class_start[cls] + position[inside]]
     u = rng.random(len(candidate))
-    return np.sort(candidate[u * bound < law.probability[candidate]])
+    return np.sort(candidate[u * law.class_bound[cls] < law.probability[candidate]])
 
 
 def rain_alarm_textures(
@@ -499,20 +515,18 @@ def rain_alarm_textures(
     acceptance) for the alarms not yet drawn, in their order, until none is left."""
     k, p_fa = law.texture_shape, config.false_alarm_probability
     c, ref = np.asarray(cnr, float), np.asarray(reference_cnr, float)
-    x, survival = law.texture_x, law.texture_survival
-    law_hi = rain_false_alarm_probability(config, c[:, None] * x[None, 1:], ref[:, None])
-    q_hi = np.maximum(law_hi - p_fa, 0.0)
-    bound = np.concatenate([q_hi, np.full((len(c), 1), 1.0 - p_fa)], axis=1)  # (A, B + 1)
-    mass = np.concatenate([survival[:-1] - survival[1:], survival[-1:]])  # (B + 1,)
-    upper = np.concatenate([survival[:-1], survival[-1:]])  # S at each piece's lower end
-    lower = np.concatenate([survival[1:], [0.0]])
-    cumulative = np.cumsum(bound * mass, axis=1)
+    x, upper, lower = law.texture_x, law.piece_upper, law.piece_lower
+    bound = np.empty((len(c), len(x)))  # (A, B + 1): q at each piece's upper end, 1 - P_fa for the last
+    bound[:, :-1] = rain_false_alarm_probability(config, c[:, None] * x[None, 1:], ref[:, None]) - p_fa
+    bound[:, -1] = 1.0 - p_fa
+    np.maximum(bound, 0.0, out=bound)
+    cumulative = np.cumsum(bound * law.piece_mass, axis=1)
     out = np.empty(len(c))
     pending = np.arange(len(c))
     while len(pending):
         u = rng.random((len(pending), 3))
         cum = cumulative[pending]
-        piece = np.minimum((cum < u[:, :1] * cum[:, -1:]).sum(axis=1), len(mass) - 1)
+        piece = np.minimum((cum < u[:, :1] * cum[:, -1:]).sum(axis=1), len(x) - 1)
         s = lower[piece] + u[:, 1] * (upper[piece] - lower[piece])
         draw = special.gammainccinv(k, s) / k
         q = np.maximum(rain_false_alarm_probability(config, c[pending] * draw, ref[pending]) - p_fa, 0.0)
@@ -571,5 +585,6 @@ def rain_clutter(
     ref = rng.gamma(n, 1.0, len(hit)) * (1.0 + grid.live_reference[chosen])
     power = config.cfar_threshold_factor * ref + (1.0 + c) * rng.standard_exponential(len(hit))
     snr = np.maximum(power / (ref / n) - 1.0, 1e-3)  # what the radar measures against its reference
-    v_r = rain_radial_velocity_mps(grid, rain_rate_mmph, sensor_velocity_mps)
-    return FalseAlarms(grid.range_m[ir], grid.azimuth_rad[ia], grid.elevation_rad[ie], v_r[ia, ie], snr)
+    az, el = grid.azimuth_rad[ia], grid.elevation_rad[ie]
+    relative = drop_velocity_mps(rain_rate_mmph) - np.asarray(sensor_velocity_mps, float)
+    return FalseAlarms(grid.range_m[ir], az, el, directions_of(az, el) @ relative, snr)

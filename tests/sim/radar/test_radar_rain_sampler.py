@@ -27,6 +27,7 @@ CONFIG = dataclasses.replace(
 )
 RATE, K, SCANS = 50.0, 4.0, 400
 V_SENSOR = np.array([22.0, 0.0, 0.0])
+SAMPLERS = ("per_cell", "thinned", "thinned, one skip per round")
 
 
 def own_q(config, c, ref, x):
@@ -88,8 +89,13 @@ def draws(law):
     """SCANS seeded scans of each sampler: per scan its alarm cells (indices into grid.live), textures X."""
     grid, _p, _bin = law
     module_law = rain_alarm_law_cached(CONFIG, RATE, K)
+    n_class = len(module_law.class_bound)
+    # one skip per class and round: every class runs short of its cells and draws on, round after round
+    short_law = dataclasses.replace(
+        module_law, class_batch=np.ones(n_class, np.int64), skip_class=np.arange(n_class)
+    )
     out = {}
-    for name in ("per_cell", "thinned"):
+    for name in SAMPLERS:
         cells, textures = [], []
         for s in range(SCANS):
             rng = np.random.default_rng(1000 + s)
@@ -97,7 +103,7 @@ def draws(law):
                 chosen, cx = per_cell_rain_alarms(CONFIG, grid, K, rng)
                 x = cx / grid.live_cnr[chosen]
             else:
-                chosen = thinned_rain_alarms(module_law, rng)
+                chosen = thinned_rain_alarms(module_law if name == "thinned" else short_law, rng)
                 c, ref = grid.live_cnr[chosen], grid.live_reference[chosen]
                 x = rain_alarm_textures(CONFIG, module_law, c, ref, rng)
             cells.append(chosen)
@@ -113,7 +119,7 @@ def test_the_module_alarm_probabilities_equal_our_quadrature_on_every_cell(law):
     assert p.sum() > 3.0  # enough alarms per scan to test the law
 
 
-@pytest.mark.parametrize("sampler", ["per_cell", "thinned"])
+@pytest.mark.parametrize("sampler", SAMPLERS)
 def test_alarm_count_mean_and_variance_follow_the_poisson_binomial_law(law, draws, sampler):
     _grid, p, _bin = law
     counts = np.array([len(c) for c in draws[sampler][0]], float)
@@ -125,7 +131,7 @@ def test_alarm_count_mean_and_variance_follow_the_poisson_binomial_law(law, draw
     assert np.all(np.diff(draws[sampler][0][0]) > 0)  # alarm cells in grid order, each once
 
 
-@pytest.mark.parametrize("sampler", ["per_cell", "thinned"])
+@pytest.mark.parametrize("sampler", SAMPLERS)
 def test_alarms_per_range_bin_follow_the_sum_of_the_cells_probabilities(law, draws, sampler):
     grid, p, range_bin = law
     n_bins = grid.cnr.shape[0]
@@ -152,7 +158,7 @@ def test_mean_log_texture_of_the_alarms_matches_the_conditional_law_in_both_samp
         assert abs(log_x.mean() - expected) < 4.5 * se, name
         assert abs(unconditioned - expected) > 20 * se  # alarms are the bright cells: not trivially equal
         means[name] = (log_x.mean(), se)
-    (m1, s1), (m2, s2) = means.values()
+    (m1, s1), (m2, s2) = means["per_cell"], means["thinned"]
     assert abs(m1 - m2) < 4.5 * math.hypot(s1, s2)
 
 
