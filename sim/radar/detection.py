@@ -361,10 +361,10 @@ only the alarms, O(alarms) per scan (`thinned_rain_alarms`); "per_cell" is the n
 value and one uniform per live cell (`per_cell_rain_alarms`)."""
 RAIN_SAMPLERS = ("thinned", "per_cell")
 
-RAIN_QUADRATURE_NODES = 32
-"""Gauss-Laguerre nodes of the alarm probability's expectation over the texture (`rain_alarm_probability`):
-relative error < 1e-12 at k = 4 and < 2e-10 at k = 1.5 on the default radar's cells (tested against an
-adaptive integral)."""
+RAIN_QUADRATURE_NODES = (20, 40)
+"""Gauss-Laguerre nodes of the alarm probability's expectation over the texture (`rain_alarm_probability`)
+for an integer texture shape k (the density's x^(k-1) a polynomial) and for any other: relative error
+< 1e-12 at k = 4 and < 1e-9 at k = 1.5 on the default radar's cells (tested against adaptive integrals)."""
 RAIN_THINNING_CLASSES = 24
 """Probability classes of the thinning (`RainAlarmLaw`): class j holds the cells with p_max 2^-(j+1) < p <=
 p_max 2^-j, the last one every smaller p."""
@@ -415,18 +415,34 @@ def rain_alarm_probability(
     if not np.isfinite(texture_shape):
         return np.maximum(rain_false_alarm_probability(config, c, ref) - p_fa, 0.0)
     k = float(texture_shape)
-    s, w = special.roots_genlaguerre(RAIN_QUADRATURE_NODES, 0.0)
+    s, w = special.roots_genlaguerre(RAIN_QUADRATURE_NODES[0 if k.is_integer() else 1], 0.0)
     log_norm = k * np.log(k) - special.gammaln(k)
+    threshold = config.cfar_threshold_factor
     out = np.empty(len(c))
     step = 1 << 15
     for lo in range(0, len(c), step):
         cc, rr = c[lo : lo + step, None], ref[lo : lo + step, None]
         x0 = rr / cc
         x = x0 + s / k
-        density = np.exp(log_norm + (k - 1.0) * np.log(x) - k * x0)  # g(x) e^(k (x - x0))
-        q = np.maximum(rain_false_alarm_probability(config, cc * x, rr) - p_fa, 0.0)
-        out[lo : lo + step] = (density * q) @ (w / k)
+        z = 1.0 + cc * x  # the law (1 + T (1 + c_ref) / z)^-N as (z / (z + T (1 + c_ref)))^N
+        q = _integer_power(z / (z + threshold * (1.0 + rr)), config.cfar_reference_cells) - p_fa
+        np.maximum(q, 0.0, out=q)
+        density = _integer_power(x, int(k) - 1) if k.is_integer() else x ** (k - 1.0)
+        # g(x) e^(k (x - x0)) = k^k / Gamma(k) x^(k - 1) e^(-k x0)
+        out[lo : lo + step] = ((density * q) @ (w / k)) * np.exp(log_norm - k * x0[:, 0])
     return out
+
+
+def _integer_power(base: Array, n: int) -> Array:
+    """base^n (n >= 0) by repeated squaring: a few multiplications instead of a pow call per element."""
+    result, square = np.ones_like(base), base
+    while n:
+        if n & 1:
+            result = result * square
+        n >>= 1
+        if n:
+            square = square * square
+    return result
 
 
 def rain_alarm_law(config: RadarConfig, grid: RainCells, texture_shape: float) -> RainAlarmLaw:
