@@ -450,7 +450,7 @@ def rain_alarm_law(config: RadarConfig, grid: RainCells, texture_shape: float) -
     p = rain_alarm_probability(config, grid.live_cnr, grid.live_reference, texture_shape)
     alive = np.flatnonzero(p > 0.0)
     p_max = float(np.max(p, initial=0.0))
-    with np.errstate(divide="ignore"):
+    with np.errstate(over="ignore"):  # a subnormal p: its class is the last one either way
         level = np.floor(np.log2(p_max / p[alive])) if len(alive) else np.zeros(0)
     cls = np.clip(level, 0, RAIN_THINNING_CLASSES - 1).astype(np.int64)
     order = alive[np.argsort(cls, kind="stable")]
