@@ -88,8 +88,11 @@ def remove_ground(points_m: Array, config: GroundConfig) -> tuple[Array, Array]:
     ground = np.zeros(len(points_m), bool)
     if config.method == "none" or ego.all():
         return ground, ego
+    if not ego.any():
+        return _segment(_segmenter(config), points_m), ego
     outside = ~ego
-    ground[outside] = _segment(_segmenter(config), points_m[outside])
+    # np.compress gathers rows several times faster than boolean indexing of a 2-D array
+    ground[outside] = _segment(_segmenter(config), np.compress(outside, points_m, axis=0))
     return ground, ego
 
 
@@ -97,10 +100,10 @@ def _segment(segmenter: Any, points_m: Array) -> Array:
     """(N,) bool ground labels of points_m (N, 3) from a linefit segmenter: its binding called directly on
     the points rounded to float32, as `ground_seg.run` rounds them, but handed over as float64 (the
     binding takes float64 and would convert a float32 array itself: widening is exact, so it sees the same
-    values), with the list it returns read as bool in one step (`run` converts it twice)."""
+    values), with the list of bools it returns read as bytes (`run` converts it twice; `bytes` of a list of
+    0/1 ints is one C loop, faster than `np.fromiter`)."""
     binding = getattr(segmenter, "linefit_fn", None)
     if binding is None:  # another linefit wrapper: its public call
         return np.asarray(segmenter.run(points_m), dtype=bool)
-    rounded = np.asarray(points_m, np.float32).astype(np.float64)
-    labels = binding.run(rounded)
-    return np.fromiter(labels, dtype=bool, count=len(labels))
+    rounded = np.asarray(points_m, np.float32).astype(np.float64, order="C")  # the binding copies raw memory
+    return np.frombuffer(bytes(binding.run(rounded)), dtype=bool).copy()
