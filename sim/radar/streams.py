@@ -5,7 +5,7 @@ A frame seeds a few dozen generators (every radar and model has its own stream, 
 numpy's SeedSequence spends most of its time in per-call overhead around a hash of a few 32-bit words (its
 list coercion and `generate_state`). The hash itself is small: numpy's SeedSequence (after M. E. O'Neill's
 seed_seq_fe) mixes the entropy words into a pool of four 32-bit words, and PCG64 takes four 64-bit words
-drawn from that pool. `seed_words` computes those words with Python ints; PCG64 is then seeded from them
+drawn from that pool. `seed_words` computes those words in a small compiled kernel; PCG64 is then seeded from them
 through numpy's ISeedSequence interface, so numpy's own code does the PCG64 seeding. Anything other than
 non-negative ints goes to np.random.default_rng itself (its checks, its errors).
 tests/sim/radar/test_radar_streams.py checks words and streams against numpy's.
