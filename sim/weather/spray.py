@@ -221,7 +221,6 @@ def plume_returns(
     depth = np.bincount(on.echo_rows, weights=np.where(hard, drawn, 0.0), minlength=len(rays))
     parts: list[Particles] = []
     bounds = np.concatenate([[0], np.cumsum(on.echo_counts)])
-    n_parts = on.echo_parts.shape[1]
     for index, plume, lo, hi in zip(sources, plumes, bounds[:-1], bounds[1:], strict=True):
         if hi == lo:
             continue
@@ -229,11 +228,10 @@ def plume_returns(
         # the echoes of the drawn cells
         # the echo is at most eta (pi / S) sum_j x_j / e_j^2 (e_j a part's near edge; K, xi, T <= 1 and
         # (1 - e^(-2x)) / 2 <= x): only cells whose bound reaches the floor are integrated
-        near = part_edges(on.echo_start_m[echoed], on.echo_end_m[echoed], n_parts, near_only=True)
-        near *= near
-        bound = (drawn_parts[echoed] / near).sum(axis=1)
-        loud = lo + np.flatnonzero(bound >= floor_depth_of(spec, model, species))
-        edges = part_edges(on.echo_start_m[loud], on.echo_end_m[loud], n_parts)
+        edges = part_edges(on.echo_start_m[echoed], on.echo_end_m[echoed], on.echo_parts.shape[1])
+        bound = (drawn_parts[echoed] / (edges[:, :-1] * edges[:, :-1])).sum(axis=1)
+        loud = np.flatnonzero(bound >= floor_depth_of(spec, model, species))
+        edges, loud = edges[loud], lo + loud
         power, range_m = profile_echo(
             model, species, edges, drawn_parts[loud], on.echo_front_depth[loud], alpha_per_m, compiled
         )
@@ -788,11 +786,9 @@ def normal_cdf(u: Array) -> Array:
     return np.where(u < 0, q, 1.0 - q)
 
 
-def part_edges(start_m: Array, end_m: Array, parts: int, near_only: bool = False) -> Array:
-    """(E, parts + 1) edges of echo cells [start, end] (each (E,)) cut into equal parts; near_only: the
-    (E, parts) near edges alone (the same floats)."""
-    grid = np.arange(parts if near_only else parts + 1) / parts
-    return start_m[:, None] + (end_m - start_m)[:, None] * grid[None, :]
+def part_edges(start_m: Array, end_m: Array, parts: int) -> Array:
+    """(E, parts + 1) edges of echo cells [start, end] (each (E,)) cut into equal parts."""
+    return start_m[:, None] + (end_m - start_m)[:, None] * (np.arange(parts + 1) / parts)[None, :]
 
 
 def profile_echo(
