@@ -308,8 +308,10 @@ class SweepSetup:
             motion = scene.objects[index].motion
             assert motion is not None
             poses.append(PosesAt.of(motion, times))
+        columns = np.empty((6, len(rays)))  # written once, not concatenated and then copied
+        columns[:3], columns[3:] = rays.origins_m.T, rays.directions.T
         return SweepSetup(
-            np.ascontiguousarray(np.concatenate([rays.origins_m, rays.directions], axis=1).T, np.float64),
+            columns,
             group,
             times,
             np.minimum(limit_m, spec.max_range_m),  # a beam without a hard target ends at max range
