@@ -34,7 +34,9 @@ reference (`USE_COMPILED = False` takes it):
    edge's first point).
 
 Squared distances are compared throughout, as the package does (core distances squared after the square
-root, box distances with libm's pow, so the comparisons round as the package's). The leaf loops skip a
+root, box distances with libm's pow, so the comparisons round as the package's; pow(h, 2.0) is not always
+h * h, so box distances are summed with h * h and recomputed with pow where a comparison falls within a
+margin far above their few ulps apart). The leaf loops skip a
 point whose distance to the other node's box already rules out a lighter edge (no effect on the result:
 a box distance never rounds above a point distance).
 """
@@ -299,6 +301,26 @@ def _box_rdist(bounds: Array, a: Any, b: Any, power: float) -> float:
 
 
 @numba.njit(cache=True)
+def _box_rdist_fast(bounds: Array, a: Any, b: Any) -> float:
+    """`_box_rdist` with h * h for pow(h, 2.0): within a few ulps of it (each term within one), so a
+    comparison decided by more than `_near`'s margin is decided as `_box_rdist` decides it."""
+    r = 0.0
+    for j in range(bounds.shape[2]):
+        d1 = bounds[0, a, j] - bounds[1, b, j]
+        d2 = bounds[0, b, j] - bounds[1, a, j]
+        h = 0.5 * ((d1 + abs(d1)) + (d2 + abs(d2)))
+        r += h * h
+    return r
+
+
+@numba.njit(cache=True)
+def _near(a: float, b: float) -> bool:
+    """Too close to compare with `_box_rdist_fast` (a relative margin far above its few ulps; the
+    absolute term covers subnormal sums): recompute with `_box_rdist`."""
+    return abs(a - b) <= 1e-12 * max(a, b) + 1e-300
+
+
+@numba.njit(cache=True)
 def _point_box_rdist(x_pos: Array, s: Any, bounds: Array, node: Any) -> float:
     """Squared distance of point s (tree order) to the bounding box of node, summed as point distances are."""
     r = 0.0
@@ -412,6 +434,8 @@ def _boruvka(
             n1 = stack[top, 0]
             n2 = stack[top, 1]
             node_dist = stack_dist[top]
+            if _near(node_dist, node_bound[n1]):
+                node_dist = _box_rdist(bounds, n1, n2, power)
             if node_dist < node_bound[n1]:
                 if comp_node[n1] == comp_node[n2] and comp_node[n1] >= 0:
                     continue
@@ -463,8 +487,11 @@ def _boruvka(
                 left = 2 * n2 + 1
                 right = 2 * n2 + 2
                 # pushed in reverse: the one visited first goes on top
-                d_left = _box_rdist(bounds, n1, left, power)
-                d_right = _box_rdist(bounds, n1, right, power)
+                d_left = _box_rdist_fast(bounds, n1, left)
+                d_right = _box_rdist_fast(bounds, n1, right)
+                if _near(d_left, d_right):
+                    d_left = _box_rdist(bounds, n1, left, power)
+                    d_right = _box_rdist(bounds, n1, right, power)
                 if d_left < d_right:
                     first, second, d_first, d_second = left, right, d_left, d_right
                 else:
@@ -479,8 +506,11 @@ def _boruvka(
             else:
                 left = 2 * n1 + 1
                 right = 2 * n1 + 2
-                d_left = _box_rdist(bounds, left, n2, power)
-                d_right = _box_rdist(bounds, right, n2, power)
+                d_left = _box_rdist_fast(bounds, left, n2)
+                d_right = _box_rdist_fast(bounds, right, n2)
+                if _near(d_left, d_right):
+                    d_left = _box_rdist(bounds, left, n2, power)
+                    d_right = _box_rdist(bounds, right, n2, power)
                 if d_left < d_right:
                     first, second, d_first, d_second = left, right, d_left, d_right
                 else:

@@ -8,6 +8,7 @@ spanning tree of the dense mutual-reachability graph (scipy); its neighbour sear
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Literal
 
@@ -235,3 +236,29 @@ def test_benchmark_pairs_clustering_input_gives_the_packages_labels(name, approx
     eps = cfg.lidar.cluster_selection_epsilon_m
     expected = _package_labels(x, 5, None, eps, approximate)
     np.testing.assert_array_equal(labels_from_linkage(linkage, 5, eps), expected)
+
+
+def test_fast_box_distance_stays_inside_the_margin_that_sends_it_to_libm():
+    """Box-to-box squared distances with h * h against the same sum of libm's pow(h, 2.0) (Python's
+    math.pow, computed here): on boxes from 1e-160 to 1e150 apart, including touching and overlapping
+    ones, they differ (pow is not always h * h: some sums differ) by far less than `_near`'s margin, so a
+    comparison decided outside the margin is decided as with pow, and `_near` sends equal or near-equal
+    values back to pow."""
+    rng = np.random.default_rng(31)
+    differ = 0
+    for scale in (1e-160, 1e-3, 1.0, 1e6, 1e150):
+        lo = rng.normal(0.0, scale, (2, 400, 4))
+        hi = lo + rng.uniform(0.0, scale, (2, 400, 4))
+        bounds = np.ascontiguousarray(np.stack([np.concatenate(lo), np.concatenate(hi)]))
+        for a, b in rng.integers(0, 800, (300, 2)):
+            expected = 0.0
+            for j in range(4):
+                d1 = float(bounds[0, a, j] - bounds[1, b, j])
+                d2 = float(bounds[0, b, j] - bounds[1, a, j])
+                expected += math.pow(0.5 * ((d1 + abs(d1)) + (d2 + abs(d2))), 2.0)
+            fast = hb._box_rdist_fast(bounds, a, b)
+            assert hb._box_rdist(bounds, a, b, 2.0) == expected
+            assert abs(fast - expected) <= 1e-14 * expected + 1e-305
+            assert hb._near(fast, expected) and not hb._near(fast, expected * (1 + 1e-11) + 1e-290)
+            differ += fast != expected
+    assert differ > 0
