@@ -13,8 +13,9 @@ reproduced step by step, and the single-linkage trees are the package's in eithe
 reference (`USE_COMPILED = False` takes it):
 
 1. core distances: the k + 1 nearest neighbours (k = min_samples, the point itself included) by a compiled
-   search of the same KD-tree as step 3, squared distances summed dimension by dimension as the package
-   sums them, ordered by (distance, index); core = sqrt of the k-th. Where a point's first-round choice
+   search of the same KD-tree as step 3 (each point alone, the points split over `KNN_THREADS` threads),
+   squared distances summed dimension by dimension as the package sums them, ordered by (distance,
+   index); core = sqrt of the k-th. Where a point's first-round choice
    (below) could depend on how equal distances are ordered, or the k-th distance ties with the next, the
    package's own neighbour query (scikit-learn's dual-tree KD-tree query, breadth first, leaf size 40) is
    used instead for the whole input, as the package does;
@@ -44,6 +45,7 @@ a box distance never rounds above a point distance).
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numba
@@ -53,6 +55,9 @@ Array = np.ndarray
 USE_COMPILED = True  # False: the package's own routine (`package_single_linkage`), the reference
 KNN_LEAF_SIZE = 40  # the package's KD-tree leaf size for the core distances (HDBSCAN(leaf_size=40))
 _BORUVKA_LEAF_SIZE = KNN_LEAF_SIZE // 3  # the package builds its Boruvka tree with leaf_size // 3
+# threads of the neighbour search (each point searched alone: the result does not depend on it); the
+# target machine has 2 cores
+KNN_THREADS = 2
 _DBL_MAX = np.finfo(np.float64).max
 # a KD-tree as arrays: idx_array, idx_start, idx_end, is_leaf, radius (per node), bounds (2, nodes, d)
 Arrays = tuple[Array, Array, Array, Array, Array, Array]
@@ -145,7 +150,6 @@ def _leaf_rdist(x_t: Array, x_pos: Array, s: Any, lo: Any, hi: Any, out: Array) 
             out[t] += e * e
 
 
-@numba.njit(cache=True)
 def _knn(
     x: Array,
     idx_array: Array,
@@ -158,24 +162,54 @@ def _knn(
 ) -> tuple[Array, Array]:
     """idx (n, m) int64 and rdist (n, m) float64: each point's m nearest points (itself included), squared
     distances summed dimension by dimension as the package does, sorted by (rdist, index), so the set and
-    its order do not depend on the search order. Depth first on the KD-tree, nearer child first; a node is
-    skipped only when its box is strictly farther than the m-th found (a box distance never rounds above a
-    point distance)."""
-    n = x.shape[0]
+    its order do not depend on the search order. Each point is searched alone (`_knn_range`), so the
+    queries are split over `KNN_THREADS` threads (the kernel releases the GIL) with the same result."""
+    n = len(x)
     x_pos = x[idx_array]
     x_t = np.ascontiguousarray(x_pos.T)  # (d, n): a leaf's coordinates side by side, for SIMD
-    buf = np.empty(np.max(idx_end - idx_start))
+    leaves = np.flatnonzero(is_leaf)
+    leaves = leaves[np.argsort(idx_start[leaves], kind="stable")]
+    leaf_of = np.repeat(leaves, idx_end[leaves] - idx_start[leaves])  # the leaf of each tree position
     out_i = np.empty((n, m), np.int64)
     out_d = np.empty((n, m))
+    threads = max(1, min(KNN_THREADS, n // 1000))
+    cuts = [n * t // threads for t in range(threads + 1)]
+    args = (x_pos, x_t, leaf_of, idx_array, idx_start, idx_end, is_leaf, bounds, m, out_i, out_d)
+    if threads == 1:
+        _knn_range(0, n, *args)
+    else:
+        with ThreadPoolExecutor(threads) as pool:
+            for job in [pool.submit(_knn_range, cuts[t], cuts[t + 1], *args) for t in range(threads)]:
+                job.result()
+    return out_i, out_d
+
+
+@numba.njit(cache=True, nogil=True)
+def _knn_range(
+    first: int,
+    last: int,
+    x_pos: Array,
+    x_t: Array,
+    leaf_of: Array,
+    idx_array: Array,
+    idx_start: Array,
+    idx_end: Array,
+    is_leaf: Array,
+    bounds: Array,
+    m: int,
+    out_i: Array,
+    out_d: Array,
+) -> None:
+    """`_knn` for the points first..last - 1 in tree order, into out_i, out_d (rows by point index).
+    Depth first on the KD-tree, nearer child first; a node is skipped only when its box is strictly
+    farther than the m-th found (a box distance never rounds above a point distance)."""
+    n = x_pos.shape[0]
+    buf = np.empty(np.max(idx_end - idx_start))
     stack = np.empty(4096, np.int64)
     stack_d = np.empty(4096)
     best_i = np.empty(m, np.int64)
     best_d = np.empty(m)
-    leaf_of = np.empty(n, np.int64)
-    for node in range(len(idx_start)):
-        if is_leaf[node]:
-            leaf_of[idx_start[node] : idx_end[node]] = node
-    for s in range(n):  # queries in tree order: neighbouring queries share memory
+    for s in range(first, last):  # queries in tree order: neighbouring queries share memory
         best_d[:] = np.inf
         best_i[:] = n
         # own leaf first, then up the tree: at each level the sibling's subtree, depth first, nearer child
@@ -227,7 +261,6 @@ def _knn(
         p = idx_array[s]
         out_i[p] = best_i
         out_d[p] = best_d
-    return out_i, out_d
 
 
 @numba.njit(cache=True)

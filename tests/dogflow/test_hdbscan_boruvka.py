@@ -181,6 +181,30 @@ def test_neighbours_are_the_brute_force_k_nearest():
         np.testing.assert_array_equal(rdist, np.take_along_axis(full, order, axis=1))
 
 
+def test_neighbour_search_split_over_threads_is_the_brute_force_k_nearest(monkeypatch):
+    """The queries split over 1 to 3 threads: each split gives numpy's full-matrix answer (squared
+    distances summed dimension by dimension), so the threads do not change the neighbours."""
+    x = _blobs(np.random.default_rng(8), 2500, 7)
+    _, idx_array, node_data, node_bounds = KDTree(x, leaf_size=13).get_arrays()
+    arrays = (
+        np.asarray(idx_array, np.int64),
+        np.asarray(node_data["idx_start"], np.int64),
+        np.asarray(node_data["idx_end"], np.int64),
+        np.asarray(node_data["is_leaf"], np.bool_),
+        np.asarray(node_data["radius"], np.float64),
+        np.ascontiguousarray(node_bounds),
+    )
+    full = np.zeros((len(x), len(x)))
+    for j in range(x.shape[1]):
+        full += (x[:, None, j] - x[None, :, j]) ** 2
+    order = np.lexsort((np.broadcast_to(np.arange(len(x)), full.shape), full), axis=1)[:, :6]
+    for threads in (1, 2, 3):
+        monkeypatch.setattr(hb, "KNN_THREADS", threads)
+        idx, rdist = hb._knn(np.ascontiguousarray(x), *arrays, 6)
+        np.testing.assert_array_equal(idx, order)
+        np.testing.assert_array_equal(rdist, np.take_along_axis(full, order, axis=1))
+
+
 @pytest.mark.parametrize("approximate", MODES)
 def test_equal_distances_take_the_packages_neighbour_order(monkeypatch, approximate):
     """Continuous data takes the compiled neighbour search; a lattice (equal distances that could order the
