@@ -568,8 +568,8 @@ def _label(edges: Array) -> Array:
     size[:n] = 1
     out = np.empty((m, 4))
     nxt = n
+    roots = np.empty(2, np.int64)
     for i in range(m):
-        roots = np.empty(2, np.int64)
         for s in range(2):
             a = np.int64(edges[i, s])
             r = a
