@@ -7,6 +7,12 @@ square root and comparison; only the candidates differ: the targets in the voxel
 half-width (the query's own bound) around the query touches, which hold every target within that bound. An
 unbounded query looks within 0.5 m, then 1, 2, 4 ... m until it finds one (a target found within the bound
 searched is the nearest). Other dimensions use the KD-tree.
+
+"kdtree" answers are the KD-tree's, ties included (which of equal-distance targets it returns is its own
+traversal's choice, not the smallest index). `nearest_within` (stage 6's association: many queries, few
+targets, each query its own radius) finds them with a compiled column grid when USE_COMPILED: the nearest
+target is found exactly with the KD-tree's arithmetic, and only a query whose nearest distance is shared by
+two targets is asked of the KD-tree itself, so the answers are the KD-tree's bit for bit.
 """
 
 from __future__ import annotations
@@ -20,11 +26,14 @@ from scipy.spatial import cKDTree
 Array = np.ndarray
 Backend = Literal["grid", "kdtree", "brute_force"]
 
+USE_COMPILED = True  # `nearest_within` by the compiled column grid, else (the reference) the KD-tree alone
+
 _BRUTE_ELEMENTS = 1_000_000  # query x target distances per chunk
 _FIRST_BOUND_M = 0.5  # an unbounded grid query looks this far first, then twice as far each round
 _CELLS_PER_TARGET = 64  # the grid has at most this many voxels per target, 4096 ... 2^21
 _CHAMFER_BOUNDS_M = (1.0, 4.0, 16.0)  # the KD-tree distance search's rounds, then one without bound
 _BOX_MARGIN_M = 1e-6  # rounding of a box edge never leaves out a target at a round's bound
+_COLUMNS_PER_TARGET = 16  # the column grid has at most this many (x, y) columns per target, >= 4096
 
 
 @numba.njit(cache=True)
@@ -127,6 +136,125 @@ class _Grid:
             self.edge,
             self.dims,
         )
+
+
+@numba.njit(cache=True)
+def _column_build(targets: Array, origin: Array, edge: float, dims: Array) -> tuple[Array, Array, Array]:
+    """Counting sort of targets (T, 3) by (x, y) column: (targets in column order (T, 3), their indices
+    (T,), start (X Y + 1,) the first position of each column; column (x, y) = x Y + y)."""
+    t = targets.shape[0]
+    key = np.empty(t, np.int64)
+    start = np.zeros(dims[0] * dims[1] + 1, np.int64)
+    for j in range(t):
+        cx = min(np.int64(np.floor((targets[j, 0] - origin[0]) / edge)), dims[0] - 1)
+        cy = min(np.int64(np.floor((targets[j, 1] - origin[1]) / edge)), dims[1] - 1)
+        key[j] = cx * dims[1] + cy
+        start[key[j] + 1] += 1
+    for v in range(1, len(start)):
+        start[v] += start[v - 1]
+    fill = start[:-1].copy()
+    order = np.empty(t, np.int64)
+    for j in range(t):
+        order[fill[key[j]]] = j
+        fill[key[j]] += 1
+    return targets[order], order, start
+
+
+@numba.njit(cache=True)
+def _column_kernel(
+    queries: Array,
+    reach: Array,
+    sorted_targets: Array,
+    order: Array,
+    start: Array,
+    origin: Array,
+    edge: float,
+    dims: Array,
+) -> tuple[Array, Array, Array]:
+    """Squared distance (Q,), index (Q,) and `tied` (Q,) bool (another target at the same squared
+    distance) of each query's nearest target among the columns that the square of half-width reach (Q,)
+    around it touches (inf, -1 when none). The columns of one x are contiguous in sorted_targets, so each x
+    is one run; the columns hold every target within reach (a target outside them is farther in x or y)."""
+    q = queries.shape[0]
+    best_d2 = np.full(q, np.inf)
+    best_j = np.full(q, -1, np.int64)
+    tied = np.zeros(q, np.bool_)
+    for i in range(q):
+        qx, qy, qz = queries[i, 0], queries[i, 1], queries[i, 2]
+        # cell bounds in float first: a query far outside the grid never overflows an integer
+        x0 = max(np.floor((qx - reach[i] - origin[0]) / edge), 0.0)
+        x1 = min(np.floor((qx + reach[i] - origin[0]) / edge), dims[0] - 1.0)
+        y0 = max(np.floor((qy - reach[i] - origin[1]) / edge), 0.0)
+        y1 = min(np.floor((qy + reach[i] - origin[1]) / edge), dims[1] - 1.0)
+        if not (x0 <= x1 and y0 <= y1):
+            continue
+        b2 = np.inf
+        bs = -1
+        tie = False
+        for x in range(int(x0), int(x1) + 1):
+            row = x * dims[1]
+            for s in range(start[row + int(y0)], start[row + int(y1) + 1]):
+                dx = qx - sorted_targets[s, 0]
+                dy = qy - sorted_targets[s, 1]
+                dz = qz - sorted_targets[s, 2]
+                d2 = dx * dx + dy * dy + dz * dz  # the KD-tree's sum, in its order
+                if d2 < b2:
+                    b2, bs, tie = d2, s, False
+                elif d2 == b2:
+                    tie = True
+        best_d2[i] = b2
+        if bs >= 0:
+            best_j[i] = order[bs]
+        tied[i] = tie
+    return best_d2, best_j, tied
+
+
+def _column_nearest(queries_m: Array, radius_m: Array, targets_m: Array) -> tuple[Array, Array, Array]:
+    """(squared distance (Q,), index (Q,), tied (Q,) bool) of each query's nearest target, exact wherever
+    one lies within its radius (Q,): `_column_kernel` on a grid of (x, y) columns about as wide as the
+    mean radius (at most 16 T of them, >= 4096)."""
+    targets = np.ascontiguousarray(targets_m, np.float64)
+    reach = radius_m * (1.0 + 1e-9) + 1e-9  # rounding of a column edge never hides a target at the radius
+    origin = targets[:, :2].min(axis=0)
+    extent = targets[:, :2].max(axis=0) - origin
+    columns = max(1 << 12, _COLUMNS_PER_TARGET * len(targets))
+    edge = max(float(reach.mean()), 1e-6, float(np.prod(extent + 1e-6) / columns) ** 0.5)
+    dims = np.floor(extent / edge).astype(np.int64) + 1
+    while int(np.prod(dims)) > columns:  # a thin strip: the area estimate above is too small
+        edge *= 1.25
+        dims = np.floor(extent / edge).astype(np.int64) + 1
+    sorted_targets, order, start = _column_build(targets, origin, edge, dims)
+    return _column_kernel(
+        np.ascontiguousarray(queries_m, np.float64), reach, sorted_targets, order, start, origin, edge, dims
+    )
+
+
+def nearest_within(
+    queries_m: Array, radius_m: Array, targets_m: Array, workers: int = 1
+) -> tuple[Array, Array]:
+    """The KD-tree's nearest target of each query (Q, 3) if strictly closer than that query's radius
+    (Q,): (index (Q,) int64 into targets_m (T, 3) or -1, distance (Q,) float64 or inf).
+
+    Compiled (USE_COMPILED, queries and radii finite): the column grid finds each nearest exactly (the
+    same squared distance and square root as the KD-tree); where it is unique it is the KD-tree's answer,
+    and the few queries whose nearest distance two targets share are answered by the KD-tree, searched as
+    the reference searches (every target, bound the largest radius). Else (the reference) the KD-tree."""
+    q = len(queries_m)
+    if q == 0 or len(targets_m) == 0:
+        return np.full(q, -1, np.int64), np.full(q, np.inf)
+    radius = np.broadcast_to(np.asarray(radius_m, np.float64), (q,))
+    bound = float(radius.max())
+    compiled = USE_COMPILED and queries_m.shape[1] == 3 and np.isfinite(radius).all()
+    if not (compiled and np.isfinite(queries_m).all()):
+        dist, idx = _nearest_one_bound(queries_m, targets_m, bound, "kdtree", workers)
+    else:
+        d2, idx, tied = _column_nearest(queries_m, radius, targets_m)
+        dist = np.sqrt(d2)
+        redo = np.flatnonzero(tied & (dist < radius))
+        if len(redo):
+            dist[redo], idx[redo] = _nearest_one_bound(queries_m[redo], targets_m, bound, "kdtree", workers)
+    ok = (idx >= 0) & (dist < radius)
+    return np.where(ok, idx, -1), np.where(ok, dist, np.inf)
 
 
 def _grid_nearest(queries_m: Array, targets_m: Array, max_distance_m: float | Array) -> tuple[Array, Array]:
