@@ -274,6 +274,26 @@ def _shell_kernel(
     return out
 
 
+@numba.njit(cache=True)
+def _in_box(points: Array, lo: Array, hi: Array) -> Array:
+    """(K, 3) the points (N, 3) inside the box lo..hi (3,) (inclusive), in index order."""
+    n = points.shape[0]
+    inside = np.zeros(n, np.bool_)
+    for j in range(n):
+        inside[j] = (
+            lo[0] <= points[j, 0] <= hi[0]
+            and lo[1] <= points[j, 1] <= hi[1]
+            and lo[2] <= points[j, 2] <= hi[2]
+        )
+    out = np.empty((inside.sum(), 3))
+    k = 0
+    for j in range(n):
+        if inside[j]:
+            out[k] = points[j]
+            k += 1
+    return out
+
+
 def _voxel_distances(queries_m: Array, targets_m: Array, reach_m: float) -> Array:
     """(Q,) distance of each query (Q, 3) to its nearest target (T, 3) where it is at most reach_m away,
     inf elsewhere: exact where targets_m holds every target within reach_m (inclusive) of the queries."""
@@ -410,14 +430,19 @@ def nearest_distances(
         q = queries_m[todo]
         reach = bound + _BOX_MARGIN_M
         lo, hi = q.min(axis=0) - reach, q.max(axis=0) + reach
+        if USE_COMPILED and bound == _CHAMFER_BOUNDS_M[0]:  # the first round on a voxel grid
+            near = _in_box(np.ascontiguousarray(targets_m, np.float64), lo, hi)
+            if len(near):
+                d = _voxel_distances(q, near, bound)
+                found = np.isfinite(d)
+                dist[todo[found]] = d[found]
+                todo = todo[~found]
+            if len(todo) == 0:
+                return dist
+            continue
         x, y, z = targets_m[:, 0], targets_m[:, 1], targets_m[:, 2]
         inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
-        if inside.any() and USE_COMPILED and bound == _CHAMFER_BOUNDS_M[0]:
-            d = _voxel_distances(q, targets_m[inside], bound)  # the first round on a voxel grid
-            found = np.isfinite(d)
-            dist[todo[found]] = d[found]
-            todo = todo[~found]
-        elif inside.any():
+        if inside.any():
             tree = cKDTree(targets_m[inside], balanced_tree=False, compact_nodes=False)
             d = tree.query(q, k=1, distance_upper_bound=bound, workers=workers)[0]
             found = np.isfinite(d)
