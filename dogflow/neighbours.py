@@ -277,21 +277,17 @@ def _shell_kernel(
 @numba.njit(cache=True)
 def _in_box(points: Array, lo: Array, hi: Array) -> Array:
     """(K, 3) the points (N, 3) inside the box lo..hi (3,) (inclusive), in index order."""
-    n = points.shape[0]
-    inside = np.zeros(n, np.bool_)
-    for j in range(n):
-        inside[j] = (
-            lo[0] <= points[j, 0] <= hi[0]
-            and lo[1] <= points[j, 1] <= hi[1]
-            and lo[2] <= points[j, 2] <= hi[2]
-        )
-    out = np.empty((inside.sum(), 3))
+    out = np.empty_like(points)
     k = 0
-    for j in range(n):
-        if inside[j]:
-            out[k] = points[j]
+    for j in range(points.shape[0]):
+        inside = True
+        for a in range(3):
+            inside = inside and lo[a] <= points[j, a] and points[j, a] <= hi[a]
+        if inside:
+            for a in range(3):
+                out[k, a] = points[j, a]
             k += 1
-    return out
+    return out[:k]
 
 
 def _voxel_distances(queries_m: Array, targets_m: Array, reach_m: float) -> Array:
