@@ -33,7 +33,8 @@ _FIRST_BOUND_M = 0.5  # an unbounded grid query looks this far first, then twice
 _CELLS_PER_TARGET = 64  # the grid has at most this many voxels per target, 4096 ... 2^21
 _CHAMFER_BOUNDS_M = (1.0, 4.0, 16.0)  # the KD-tree distance search's rounds, then one without bound
 _BOX_MARGIN_M = 1e-6  # rounding of a box edge never leaves out a target at a round's bound
-_VOXELS_PER_TARGET = 27  # the Chamfer round's voxel grid: at most this many voxels per target, >= 4096
+_VOXELS_PER_TARGET = 27  # the Chamfer pre-round's voxel grid: at most this many voxels per target, >= 4096
+_MAX_SHELLS = 3  # a Chamfer query with no target settled within 3 shells of voxels is left to the KD-tree
 _COLUMNS_PER_TARGET = 16  # the column grid has at most this many (x, y) columns per target, >= 4096
 
 
@@ -218,11 +219,12 @@ def _shell_kernel(
     elsewhere), the targets sorted by voxel (start (V + 1,) as `_grid_build`'s). Voxels are searched shell by
     shell (Chebyshev distance k from the query's voxel, those farther than the best so far skipped); after
     shell k every target not yet seen is at least k edges plus the query's inset in its voxel away, so the
-    best is exact once it is no farther. Squared distances are the KD-tree's sums, in its order."""
+    best is exact once it is no farther. A query not settled after shell 3 gets inf (left to the caller's
+    KD-tree rounds). Squared distances are the KD-tree's sums, in its order."""
     q = queries.shape[0]
     out = np.full(q, np.inf)
     slack = 1e-9 * (1.0 + edge + np.abs(origin).max() + edge * dims.max())  # voxel edges' rounding
-    shells = int(np.ceil(reach / edge)) + 2  # the last one proves `reach`
+    shells = min(int(np.ceil(reach / edge)) + 2, _MAX_SHELLS + 1)  # the last proves `reach` or gives up
     c = np.empty(3, np.int64)
     for i in range(q):
         inset = np.inf  # the query's distance to the nearest face of its voxel
@@ -422,20 +424,21 @@ def nearest_distances(
         return nearest(queries_m, targets_m, np.inf, backend, workers)[0]
     dist = np.full(len(queries_m), np.inf)
     todo = np.arange(len(queries_m))
+    if USE_COMPILED:  # most queries answered on a voxel grid of the first round's box first
+        reach = _CHAMFER_BOUNDS_M[0] + _BOX_MARGIN_M
+        lo, hi = queries_m.min(axis=0) - reach, queries_m.max(axis=0) + reach
+        near = _in_box(np.ascontiguousarray(targets_m, np.float64), lo, hi)
+        if len(near):
+            d = _voxel_distances(queries_m, near, _CHAMFER_BOUNDS_M[0])
+            found = np.isfinite(d)
+            dist[found] = d[found]
+            todo = todo[~found]
+        if len(todo) == 0:
+            return dist
     for bound in _CHAMFER_BOUNDS_M:
         q = queries_m[todo]
         reach = bound + _BOX_MARGIN_M
         lo, hi = q.min(axis=0) - reach, q.max(axis=0) + reach
-        if USE_COMPILED and bound == _CHAMFER_BOUNDS_M[0]:  # the first round on a voxel grid
-            near = _in_box(np.ascontiguousarray(targets_m, np.float64), lo, hi)
-            if len(near):
-                d = _voxel_distances(q, near, bound)
-                found = np.isfinite(d)
-                dist[todo[found]] = d[found]
-                todo = todo[~found]
-            if len(todo) == 0:
-                return dist
-            continue
         x, y, z = targets_m[:, 0], targets_m[:, 1], targets_m[:, 2]
         inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
         if inside.any():
