@@ -33,8 +33,6 @@ _FIRST_BOUND_M = 0.5  # an unbounded grid query looks this far first, then twice
 _CELLS_PER_TARGET = 64  # the grid has at most this many voxels per target, 4096 ... 2^21
 _CHAMFER_BOUNDS_M = (1.0, 4.0, 16.0)  # the KD-tree distance search's rounds, then one without bound
 _BOX_MARGIN_M = 1e-6  # rounding of a box edge never leaves out a target at a round's bound
-_VOXELS_PER_TARGET = 27  # the Chamfer pre-round's voxel grid: at most this many voxels per target, >= 4096
-_MAX_SHELLS = 3  # a Chamfer query with no target settled within 3 shells of voxels is left to the KD-tree
 _COLUMNS_PER_TARGET = 16  # the column grid has at most this many (x, y) columns per target, >= 4096
 
 
@@ -211,106 +209,6 @@ def _column_kernel(
     return best_d2, best_j, tied
 
 
-@numba.njit(cache=True)
-def _shell_kernel(
-    queries: Array, reach: float, sorted_targets: Array, start: Array, origin: Array, edge: float, dims: Array
-) -> Array:
-    """(Q,) squared distance of each query's nearest target where it is at most `reach` away (inf
-    elsewhere), the targets sorted by voxel (start (V + 1,) as `_grid_build`'s). Voxels are searched shell by
-    shell (Chebyshev distance k from the query's voxel, those farther than the best so far skipped); after
-    shell k every target not yet seen is at least k edges plus the query's inset in its voxel away, so the
-    best is exact once it is no farther. A query not settled after shell 3 gets inf (left to the caller's
-    KD-tree rounds). Squared distances are the KD-tree's sums, in its order."""
-    q = queries.shape[0]
-    out = np.full(q, np.inf)
-    slack = 1e-9 * (1.0 + edge + np.abs(origin).max() + edge * dims.max())  # voxel edges' rounding
-    shells = min(int(np.ceil(reach / edge)) + 2, _MAX_SHELLS + 1)  # the last proves `reach` or gives up
-    c = np.empty(3, np.int64)
-    for i in range(q):
-        inset = np.inf  # the query's distance to the nearest face of its voxel
-        for a in range(3):  # the query's voxel, possibly outside the grid (float first: no overflow)
-            f = min(max(np.floor((queries[i, a] - origin[a]) / edge), -(2.0**40)), 2.0**40)
-            c[a] = int(f)
-            low_face = origin[a] + f * edge
-            inset = min(inset, max(min(queries[i, a] - low_face, low_face + edge - queries[i, a]), 0.0))
-        b2 = np.inf
-        done = False
-        for k in range(shells):
-            for x in range(max(c[0] - k, 0), min(c[0] + k, dims[0] - 1) + 1):
-                gx = max(
-                    origin[0] + x * edge - queries[i, 0], queries[i, 0] - origin[0] - (x + 1) * edge, 0.0
-                )
-                gx = max(gx - slack, 0.0)
-                for y in range(max(c[1] - k, 0), min(c[1] + k, dims[1] - 1) + 1):
-                    gy = max(
-                        origin[1] + y * edge - queries[i, 1], queries[i, 1] - origin[1] - (y + 1) * edge, 0.0
-                    )
-                    gy = max(gy - slack, 0.0)
-                    rim = abs(x - c[0]) == k or abs(y - c[1]) == k
-                    for z in range(max(c[2] - k, 0), min(c[2] + k, dims[2] - 1) + 1):
-                        if not rim and abs(z - c[2]) != k:
-                            continue  # inside shell k: seen before
-                        gz = max(
-                            origin[2] + z * edge - queries[i, 2],
-                            queries[i, 2] - origin[2] - (z + 1) * edge,
-                            0.0,
-                        )
-                        gz = max(gz - slack, 0.0)
-                        if gx * gx + gy * gy + gz * gz > b2:
-                            continue
-                        cell = (x * dims[1] + y) * dims[2] + z
-                        for s in range(start[cell], start[cell + 1]):
-                            dx = queries[i, 0] - sorted_targets[s, 0]
-                            dy = queries[i, 1] - sorted_targets[s, 1]
-                            dz = queries[i, 2] - sorted_targets[s, 2]
-                            d2 = dx * dx + dy * dy + dz * dz
-                            if d2 < b2:
-                                b2 = d2
-            # every target not seen yet is at least k edges and the inset away (or absent: beyond reach)
-            proven = min(k * edge + inset - slack, reach)
-            if proven >= 0.0 and b2 <= proven * proven:
-                done = True
-                break
-        if done:
-            out[i] = b2
-    return out
-
-
-@numba.njit(cache=True)
-def _in_box(points: Array, lo: Array, hi: Array) -> Array:
-    """(K, 3) the points (N, 3) inside the box lo..hi (3,) (inclusive), in index order."""
-    out = np.empty_like(points)
-    k = 0
-    for j in range(points.shape[0]):
-        inside = True
-        for a in range(3):
-            inside = inside and lo[a] <= points[j, a] and points[j, a] <= hi[a]
-        if inside:
-            for a in range(3):
-                out[k, a] = points[j, a]
-            k += 1
-    return out[:k]
-
-
-def _voxel_distances(queries_m: Array, targets_m: Array, reach_m: float) -> Array:
-    """(Q,) distance of each query (Q, 3) to its nearest target (T, 3) where it is at most reach_m away,
-    inf elsewhere: exact where targets_m holds every target within reach_m (inclusive) of the queries."""
-    targets = np.ascontiguousarray(targets_m, np.float64)
-    origin = targets.min(axis=0)
-    extent = targets.max(axis=0) - origin
-    voxels = max(1 << 12, _VOXELS_PER_TARGET * len(targets))
-    edge = max(1e-6, float(np.prod(extent + 1e-6) / voxels) ** (1 / 3))
-    dims = np.floor(extent / edge).astype(np.int64) + 1
-    while int(np.prod(dims)) > voxels:  # flat clouds: the volume estimate above is too small
-        edge *= 1.25
-        dims = np.floor(extent / edge).astype(np.int64) + 1
-    order, start = _grid_build(targets, origin, edge, dims)
-    d2 = _shell_kernel(
-        np.ascontiguousarray(queries_m, np.float64), reach_m, targets[order], start, origin, edge, dims
-    )
-    return np.sqrt(d2)
-
-
 def _column_nearest(queries_m: Array, radius_m: Array, targets_m: Array) -> tuple[Array, Array, Array]:
     """(squared distance (Q,), index (Q,), tied (Q,) bool) of each query's nearest target, exact wherever
     one lies within its radius (Q,): `_column_kernel` on a grid of (x, y) columns about as wide as the
@@ -424,17 +322,6 @@ def nearest_distances(
         return nearest(queries_m, targets_m, np.inf, backend, workers)[0]
     dist = np.full(len(queries_m), np.inf)
     todo = np.arange(len(queries_m))
-    if USE_COMPILED:  # most queries answered on a voxel grid of the first round's box first
-        reach = _CHAMFER_BOUNDS_M[0] + _BOX_MARGIN_M
-        lo, hi = queries_m.min(axis=0) - reach, queries_m.max(axis=0) + reach
-        near = _in_box(np.ascontiguousarray(targets_m, np.float64), lo, hi)
-        if len(near):
-            d = _voxel_distances(queries_m, near, _CHAMFER_BOUNDS_M[0])
-            found = np.isfinite(d)
-            dist[found] = d[found]
-            todo = todo[~found]
-        if len(todo) == 0:
-            return dist
     for bound in _CHAMFER_BOUNDS_M:
         q = queries_m[todo]
         reach = bound + _BOX_MARGIN_M

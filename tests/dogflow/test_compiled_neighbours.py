@@ -1,13 +1,12 @@
-"""The compiled searches of stages 6 and 11 against their references (`neighbours.USE_COMPILED = False`:
-the KD-tree alone) bit for bit, and against the distance matrix computed here: the column grid of the
-association (each query its own strict radius; exact ties, where the KD-tree decides, on lattices and
-duplicated targets) and the voxel round of the Chamfer distances (queries within and beyond its 1 m)."""
+"""The compiled search of stage 6 against its reference (`neighbours.USE_COMPILED = False`: the KD-tree
+alone) bit for bit, and against the distance matrix computed here: the column grid of the association (each
+query its own strict radius; exact ties, where the KD-tree decides, on lattices and duplicated targets)."""
 
 import numpy as np
 import pytest
 
 from dogflow import neighbours
-from dogflow.neighbours import nearest_distances, nearest_within
+from dogflow.neighbours import nearest_within
 from dogflow.stages.association import associate
 
 
@@ -79,37 +78,3 @@ def test_association_grid_serves_only_many_queries(monkeypatch):
     associate(t[:9], np.ones(9), t)
     associate(t, np.ones(10), t)
     assert calls == [10]
-
-
-@pytest.mark.parametrize("shape", ["surface", "volume", "lattice"])
-def test_chamfer_voxel_round_is_the_distance_matrix_bit_for_bit(monkeypatch, shape):
-    """Distances within the voxel round (1 m) and beyond it (the KD-tree rounds), compiled = reference =
-    square root of the matrix's minimum, on a thin surface, a volume and a lattice with duplicates."""
-    rng = np.random.default_rng({"surface": 31, "volume": 32, "lattice": 33}[shape])
-    for _ in range(5):
-        t = rng.uniform(-8, 8, (int(rng.integers(1, 3000)), 3))
-        if shape == "surface":
-            t[:, 2] = 0.01 * np.sin(t[:, 0])
-        if shape == "lattice":
-            t = np.vstack([np.round(t * 4) / 4] * 2)
-        q = np.vstack(
-            [t[: len(t) // 2] + rng.normal(0, 0.3, (len(t) // 2, 3)), rng.uniform(-12, 12, (50, 3))]
-        )
-        if shape == "lattice":
-            q = np.round(q * 8) / 8
-        want = np.sqrt(_matrix(q, t).min(axis=1))
-        assert (want > 1.0).any() and (want <= 1.0).any()
-        monkeypatch.setattr(neighbours, "USE_COMPILED", True)
-        got = nearest_distances(q, t)
-        monkeypatch.setattr(neighbours, "USE_COMPILED", False)
-        ref = nearest_distances(q, t)
-        assert got.tobytes() == ref.tobytes() == want.tobytes()
-
-
-def test_chamfer_voxel_round_finds_a_target_exactly_at_its_reach():
-    """The one target lies exactly 1 m away (the round's reach) along each axis in turn."""
-    for axis in range(3):
-        t = np.zeros((2, 3))
-        t[0, axis] = 1.0
-        t[1] = [50.0, 50.0, 50.0]
-        assert neighbours._voxel_distances(np.zeros((1, 3)), t, 1.0).tolist() == [1.0]
