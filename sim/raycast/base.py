@@ -71,6 +71,7 @@ from sim.raycast.kernels import (
 )
 from sim.raycast.memory import retain_freed_memory
 from sim.raycast.sweep import CruisingMotions, is_cruising
+from sim.raycast.threads import in_slices, row_cuts
 from sim.scene import Scene
 
 Array = np.ndarray
@@ -165,7 +166,9 @@ def _check_rays(origins_m: Array, directions: Array, times_s: Array, max_range_m
             raise InputError(f"ray {name}: shape {a.shape}, expected (N, 3)")
     if times_s.shape != (n,) or max_range_m.shape != (n,):
         raise InputError(f"ray times / max ranges must have shape ({n},)")
-    o_finite, d_finite, unit_error = ray_faults(origins_m, directions)
+    parts = in_slices(lambda lo, hi: ray_faults(origins_m[lo:hi], directions[lo:hi]), row_cuts(n))
+    o_finite, d_finite = all(p[0] for p in parts), all(p[1] for p in parts)
+    unit_error = max(p[2] for p in parts)  # a NaN error is inf (ray_faults)
     for name, finite in [("origins_m", o_finite), ("directions", d_finite)]:
         if not finite:
             raise InputError(f"ray {name}: holds NaN or infinite values")
@@ -214,6 +217,17 @@ class _Rays:
     def take(self, rows: Array) -> _Rays:
         take = np.take
         return _Rays(take(self.o, rows, 0), take(self.d, rows, 0), take(self.d32, rows, 0), self.group[rows])
+
+
+def _near_pairs_split(*args: Array) -> tuple[Array, Array, Array, Array, Array]:
+    """`near_pairs` over the CSR's rows (args[2]) in row slices on the caster's threads, the slices' pairs
+    concatenated in order and their offsets added (the same arrays as one pass)."""
+    parts = in_slices(lambda lo, hi: near_pairs(*args, lo, hi), row_cuts(len(args[2])))
+    if len(parts) == 1:
+        return parts[0]
+    offsets = sum(p[0] for p in parts[1:]) + parts[0][0]
+    near, along, body_o, body_d = (np.concatenate([p[f] for p in parts]) for f in range(1, 5))
+    return offsets, near, along, body_o, body_d
 
 
 def time_groups_of_runs(t: Array) -> tuple[Array, Array]:
@@ -517,7 +531,12 @@ class SceneCaster:
             rows, o32, d32 = pack_open_rays(o, d, cast.open_, self._offset)
             if len(rows):
                 geom, prim, tt = self._static.first_hit(o32, d32, best[rows])
-                take_hits(rows, geom, prim, tt, self._static_index, obj, tri, best)
+                in_slices(
+                    lambda lo, hi: take_hits(
+                        rows[lo:hi], geom[lo:hi], prim[lo:hi], tt[lo:hi], self._static_index, obj, tri, best
+                    ),
+                    row_cuts(len(rows)),
+                )
         if self._actor_slots:
             self._cast_moving_fast(self._actor_slots, cast, {})
         cos, sin, centre = cast.pose_table()
@@ -686,7 +705,7 @@ class SceneCaster:
         cos, sin, centre = self._poses_by_mesh(slot, cast.times[flat_groups], group_offsets)
         first_pose = cast.add_poses(cos, sin, centre)
         best = cast.best
-        near_offsets, near, along, body_o, body_d = near_pairs(
+        near_offsets, near, along, body_o, body_d = _near_pairs_split(
             cast.o,
             cast.d,
             rows,
@@ -814,23 +833,17 @@ class SceneCaster:
     ) -> RayHits:
         """Exact float64 distances and world normals from the hit triangles' planes, a hit on a moving
         mesh moved to the world by the pose its ray was cast at (row pose_row (N,) of cos, sin, centre;
-        -1: static), in one compiled pass (the reference: _refine_numpy)."""
-        dist, out_obj, out_tri, normal, cos_inc = refine_hits(
-            o,
-            d,
-            tmax,
-            obj,
-            tri,
-            t_backend,
-            self._flat_offset,
-            self._flat_v0,
-            self._flat_normal,
-            pose_row,
-            cos,
-            sin,
-            centre,
-        )
-        return RayHits(dist, out_obj, out_tri, normal, cos_inc)
+        -1: static), in one compiled pass over row slices (the reference: _refine_numpy)."""
+        n = len(o)
+        out = (np.empty(n), np.empty(n, np.int32), np.empty(n, np.int32), np.empty((n, 3)), np.empty(n))
+        planes = (self._flat_offset, self._flat_v0, self._flat_normal)
+
+        def refine(lo: int, hi: int) -> None:
+            rays = (o[lo:hi], d[lo:hi], tmax[lo:hi], obj[lo:hi], tri[lo:hi], t_backend[lo:hi])
+            refine_hits(*rays, *planes, pose_row[lo:hi], cos, sin, centre, *(a[lo:hi] for a in out))
+
+        in_slices(refine, row_cuts(n))
+        return RayHits(*out)
 
     def _refine_numpy(
         self,

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from sim.raycast.threads import MIN_ROWS_PER_THREAD, in_slices, row_cuts
+
 Array = np.ndarray
 
 
@@ -203,14 +205,18 @@ def near_pairs(
     radius: Array,
     box: Array,
     best: Array,
+    j_lo: int,
+    j_hi: int,
 ) -> tuple[Array, Array, Array, Array, Array]:  # pragma: no cover - compiled; equality is tested
-    """`near_in_body_numpy` for every cone of a CSR at once: the poses of cone r are rows
+    """`near_in_body_numpy` for the rows j_lo..j_hi of a CSR of cones at once: the poses of cone r are rows
     group_offsets[r] + local of the flat (cos, sin, centre) tables, its sphere body_centre[r] (3,) and
     radius[r]. A ray that meets the sphere but misses the mesh's body-frame box[r] (2, 3) (padded by
     BOX_PAD_M, out to the backend's far limit) cannot hit the mesh: it is left out. Returns CSR offsets
     (R + 1,), pair indices into rows (K,), the distance along each ray to the sphere's centre (K,), and
-    the body-frame float32 origins and directions (K, 3)."""
-    m = len(rows)
+    the body-frame float32 origins and directions (K, 3). The pairs of rows j_lo..j_hi come before those of
+    j_hi.. in the cones' order, so the passes over consecutive row ranges concatenated (their offsets
+    added) are the pass over all rows."""
+    m = j_hi - j_lo
     near = np.empty(m, np.int64)
     along_out = np.empty(m, np.float64)
     body_o = np.empty((m, 3), np.float32)
@@ -221,7 +227,7 @@ def near_pairs(
         rad = radius[r]
         r_sq = rad**2
         b0, b1, b2 = body_centre[r, 0], body_centre[r, 1], body_centre[r, 2]
-        for j in range(offsets[r], offsets[r + 1]):
+        for j in range(max(offsets[r], j_lo), min(offsets[r + 1], j_hi)):
             i = rows[j]
             q = group_offsets[r] + local[j]
             c, s = cos[q], sin[q]
@@ -272,19 +278,18 @@ def refine_hits(
     cos: Array,
     sin: Array,
     centre: Array,
-) -> tuple[Array, Array, Array, Array, Array]:  # pragma: no cover - compiled; equality is tested
+    dist: Array,
+    out_obj: Array,
+    out_tri: Array,
+    normal: Array,
+    cos_inc: Array,
+) -> None:  # pragma: no cover - compiled; equality is tested
     """The caster's float64 refinement in one pass over N rays (SceneCaster._refine_numpy's operations in
     its order): each hit triangle's plane (flat tables of every object's first vertex and unit normal,
     own frame) moved to the world by pose row pose_row[i] of (cos, sin, centre) where the object moves
-    (-1: static), intersected with the ray. Returns distance, object, triangle, normal facing the ray,
-    cos of incidence (RayHits' fields)."""
-    n = len(o)
-    dist = np.empty(n)  # every element written below: a miss in _miss
-    out_obj = np.empty(n, np.int32)
-    out_tri = np.empty(n, np.int32)
-    normal = np.empty((n, 3))
-    cos_inc = np.empty(n)
-    for i in range(n):
+    (-1: static), intersected with the ray. Writes every row of distance, object, triangle, normal facing
+    the ray, cos of incidence (N,) (RayHits' fields; a miss in _miss)."""
+    for i in range(len(o)):
         ob = obj[i]
         if ob < 0:
             _miss(i, dist, out_obj, out_tri, normal, cos_inc)
@@ -311,7 +316,6 @@ def refine_hits(
         else:
             normal[i, 0], normal[i, 1], normal[i, 2] = n0, n1, n2
         cos_inc[i] = min(abs(denom), 1.0)
-    return dist, out_obj, out_tri, normal, cos_inc
 
 
 CHUNK_RAYS = 64
@@ -374,7 +378,6 @@ def _bound_rays(
     return s0
 
 
-@numba.njit(cache=True, nogil=True)
 def ray_chunks(
     o: Array,
     d: Array,
@@ -384,7 +387,7 @@ def ray_chunks(
     best: Array,
     slice_of_group: Array,
     n_slices: int,
-) -> tuple[Array, Array, Array, Array]:  # pragma: no cover - compiled; checked against an exhaustive test
+) -> tuple[Array, Array, Array, Array]:
     """Bounds of the rays o, d (N, 3), taken CHUNK_RAYS at a time in the order `order` (N,) (empty: row
     order), and of every SUPER_CHUNKS chunks together, for `chunk_pairs`' conservative test. Per chunk
     (C,) and super-chunk (C / SUPER_CHUNKS,): geometry (CHUNK_GEOMETRY,): the centre (3) and radius of a
@@ -394,19 +397,49 @@ def ray_chunks(
     d_z; the greatest nearest-hit-so-far `best` of its open rays (-inf: none open). And its time slice:
     slice_of_group of its rays' time groups `group` (N,) where all share one, else n_slices (the whole
     cast's span). Returns chunk geometry (C, CHUNK_GEOMETRY), chunk slices (C,), and the same of the
-    super-chunks."""
+    super-chunks; the super-chunks are bounded in row slices on the caster's threads (sim.raycast.threads).
+    """
     n = len(order) if len(order) else len(o)
     chunks = (n + CHUNK_RAYS - 1) // CHUNK_RAYS
     supers = (chunks + SUPER_CHUNKS - 1) // SUPER_CHUNKS
     geo, slices = np.empty((chunks, CHUNK_GEOMETRY)), np.empty(chunks, np.int64)
     super_geo, super_slices = np.empty((supers, CHUNK_GEOMETRY)), np.empty(supers, np.int64)
+    rays = (o, d, order, group, open_, best, slice_of_group, n_slices)
+    tables = (geo, slices, super_geo, super_slices)
+    rows_per_super = CHUNK_RAYS * SUPER_CHUNKS
+    in_slices(
+        lambda lo, hi: bound_chunks(*rays, lo, hi, *tables),
+        row_cuts(supers, MIN_ROWS_PER_THREAD // rows_per_super),
+    )
+    return tables
+
+
+@numba.njit(cache=True, nogil=True)
+def bound_chunks(
+    o: Array,
+    d: Array,
+    order: Array,
+    group: Array,
+    open_: Array,
+    best: Array,
+    slice_of_group: Array,
+    n_slices: int,
+    sc_lo: int,
+    sc_hi: int,
+    geo: Array,
+    slices: Array,
+    super_geo: Array,
+    super_slices: Array,
+) -> None:  # pragma: no cover - compiled; checked against an exhaustive test
+    """`ray_chunks`' bounds of super-chunks sc_lo..sc_hi and of their chunks, written into its tables
+    (geo (C, CHUNK_GEOMETRY), slices (C,), super_geo, super_slices (C / SUPER_CHUNKS,))."""
+    n = len(order) if len(order) else len(o)
     args = (o, d, order, group, open_, best, slice_of_group, n_slices)
-    for c in range(chunks):
-        slices[c] = _bound_rays(*args, c * CHUNK_RAYS, min(n, (c + 1) * CHUNK_RAYS), geo[c])
-    for sc in range(supers):
-        c0, c1 = sc * SUPER_CHUNKS, min(chunks, (sc + 1) * SUPER_CHUNKS)
+    for sc in range(sc_lo, sc_hi):
+        c0, c1 = sc * SUPER_CHUNKS, min(len(geo), (sc + 1) * SUPER_CHUNKS)
+        for c in range(c0, c1):
+            slices[c] = _bound_rays(*args, c * CHUNK_RAYS, min(n, (c + 1) * CHUNK_RAYS), geo[c])
         super_slices[sc] = _bound_chunks(geo, slices, c0, c1, n_slices, super_geo[sc])
-    return geo, slices, super_geo, super_slices
 
 
 BOUND_ROUNDING = 1e-12  # float64 rounding of a super-chunk's band and back side derived from its chunks'

@@ -12,6 +12,7 @@ from scenarios.build import build
 from scenarios.spec import load_scenario
 from sim.lidar import sweep_rays
 from sim.motion import PosesAt, RigidMotion
+from sim.raycast.base import _near_pairs_split
 from sim.raycast.embree import EmbreeCaster
 from sim.raycast.kernels import (
     BOX_PAD_M,
@@ -20,6 +21,7 @@ from sim.raycast.kernels import (
     near_in_body_numpy,
     near_pairs,
 )
+from sim.raycast.threads import row_cuts
 from sim.simulate import Simulator
 
 
@@ -56,7 +58,7 @@ def test_compiled_sphere_test_and_body_transform_equal_numpy_bit_for_bit():
         expected.append(
             near_in_body_numpy(o, d, cand, loc, sphere, radius[r], best, pose.cos, pose.sin, centre)
         )
-    near_offsets, near, _, body_o, body_d = near_pairs(
+    args = (
         o,
         d,
         rows,
@@ -71,12 +73,19 @@ def test_compiled_sphere_test_and_body_transform_equal_numpy_bit_for_bit():
         np.tile([[-1e9] * 3, [1e9] * 3], (meshes, 1, 1)),  # boxes that leave every ray in
         best,
     )
+    whole = near_pairs(*args, 0, len(rows))
+    near_offsets, near, _, body_o, body_d = whole
     for r, (e_near, e_o, e_d) in enumerate(expected):
         a, b = near_offsets[r], near_offsets[r + 1]
         assert 0 < len(e_near) < len(cands[r])  # the sphere test keeps some and drops some
         np.testing.assert_array_equal(near[a:b] - offsets[r], e_near)
         np.testing.assert_array_equal(body_o[a:b], e_o)
         np.testing.assert_array_equal(body_d[a:b], e_d)
+    # in row slices on the caster's threads (a cut inside the first cone): the same arrays
+    assert row_cuts(len(rows))[0][1] < offsets[1]
+    for part, one_pass in zip(_near_pairs_split(*args), whole, strict=True):
+        np.testing.assert_array_equal(part, one_pass)
+        assert part.dtype == one_pass.dtype
 
 
 def test_box_test_keeps_exactly_the_rays_that_meet_the_padded_box_within_range():

@@ -1,0 +1,33 @@
+"""Row-split work on the caster's threads: the compiled per-ray kernels release the GIL (nogil), so a pass
+over N independent rows runs as THREADS slices at once, the first on the calling thread. Each row's result
+does not depend on the slice it falls in, so the split changes no bit."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+import numpy as np
+
+T = TypeVar("T")
+
+THREADS = 2
+MIN_ROWS_PER_THREAD = 8_000  # below this, handing a slice to another thread costs more than it saves
+_POOL = ThreadPoolExecutor(max_workers=THREADS - 1)
+
+
+def row_cuts(n: int, min_rows: int = MIN_ROWS_PER_THREAD) -> list[tuple[int, int]]:
+    """Slices (lo, hi) covering rows 0..n in order: THREADS equal ones, or one where n < 2 min_rows."""
+    if n < 2 * min_rows:
+        return [(0, n)]
+    cuts = np.linspace(0, n, THREADS + 1).astype(int).tolist()
+    return list(itertools.pairwise(cuts))
+
+
+def in_slices(work: Callable[[int, int], T], cuts: list[tuple[int, int]]) -> list[T]:
+    """work(lo, hi) for every slice of `cuts`, the first on the calling thread; results in slice order."""
+    futures = [_POOL.submit(work, lo, hi) for lo, hi in cuts[1:]]
+    first = work(*cuts[0])
+    return [first] + [f.result() for f in futures]
