@@ -40,7 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -219,7 +219,7 @@ class _Rays:
         return _Rays(take(self.o, rows, 0), take(self.d, rows, 0), take(self.d32, rows, 0), self.group[rows])
 
 
-def _near_pairs_split(*args: Array) -> tuple[Array, Array, Array, Array, Array]:
+def _near_pairs_split(*args: Any) -> tuple[Array, Array, Array, Array, Array]:
     """`near_pairs` over the CSR's rows (args[2]) in row slices on the caster's threads, the slices' pairs
     concatenated in order and their offsets added (the same arrays as one pass)."""
     parts = in_slices(lambda lo, hi: near_pairs(*args, lo, hi), row_cuts(len(args[2])))
