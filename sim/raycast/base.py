@@ -222,7 +222,8 @@ class _Rays:
 def _near_pairs_split(*args: Any) -> tuple[Array, Array, Array, Array, Array]:
     """`near_pairs` over the CSR's rows (args[2]) in row slices on the caster's threads, the slices' pairs
     concatenated in order and their offsets added (the same arrays as one pass)."""
-    parts = in_slices(lambda lo, hi: near_pairs(*args, lo, hi), row_cuts(len(args[2])))
+    kernel: Callable[..., tuple[Array, Array, Array, Array, Array]] = near_pairs
+    parts = in_slices(lambda lo, hi: kernel(*args, lo, hi), row_cuts(len(args[2])))
     if len(parts) == 1:
         return parts[0]
     offsets = sum(p[0] for p in parts[1:]) + parts[0][0]
