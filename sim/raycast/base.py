@@ -231,6 +231,20 @@ def _near_pairs_split(*args: Any) -> tuple[Array, Array, Array, Array, Array]:
     return offsets, near, along, body_o, body_d
 
 
+def _chunk_pairs_split(*args: Any) -> tuple[Array, Array]:
+    """`chunk_pairs` in shares of its rays (args[0]) on the caster's threads, each mesh's rows of the shares
+    joined in order (the same arrays as one pass)."""
+    kernel: Callable[..., tuple[Array, Array]] = chunk_pairs
+    shares = len(row_cuts(len(args[0])))
+    parts = in_slices(lambda share, of: kernel(*args, share, of), [(p, shares) for p in range(shares)])
+    if len(parts) == 1:
+        return parts[0]
+    offsets = sum(p[0] for p in parts[1:]) + parts[0][0]
+    meshes = len(offsets) - 1
+    rows = np.concatenate([p[1][p[0][r] : p[0][r + 1]] for r in range(meshes) for p in parts])
+    return offsets, rows
+
+
 def time_groups_of_runs(t: Array) -> tuple[Array, Array]:
     """Distinct times (G,) ascending and each ray's group (N,), as np.unique(t, return_inverse=True);
     O(N) plus a sort of the runs of equal times (the lidars of a frame: a few sorted sweeps in a row)."""
@@ -686,7 +700,7 @@ class SceneCaster:
             if len(cast.o) * len(slots) > INCOHERENT_PAIRS and np.mean(chunks[0][:, 6]) > INCOHERENT_BAND:
                 order = DirectionBins(cast.d).order  # rays in no useful order: chunk them by azimuth
                 chunks = ray_chunks(cast.o, cast.d, order, *args)
-        offsets, rows = chunk_pairs(
+        offsets, rows = _chunk_pairs_split(
             cast.o,
             cast.d,
             order,

@@ -533,8 +533,12 @@ def chunk_pairs(
     known_lo: Array,
     known_hi: Array,
     known_rows: Array,
+    share: int,
+    shares: int,
 ) -> tuple[Array, Array]:  # pragma: no cover - compiled; checked against an exhaustive test
-    """Candidate rays of R moving meshes at once, as CSR: offsets (R + 1,) and rows (in chunk order).
+    """Candidate rays of R moving meshes at once, as CSR: offsets (R + 1,) and rows (in chunk order);
+    of share `share` of `shares` of the super-chunks (and of each mesh's known rows), in order: the shares'
+    rows of a mesh one after the other are its rows of one pass (`shares` 1).
 
     o, d: (N, 3) float64 rays in chunks of `order` (empty: row order) with bounds `chunks` (`ray_chunks`).
     Mesh r takes the open rays (open_ (N,) bool) that meet its bounding sphere swept over their chunk's
@@ -551,9 +555,11 @@ def chunk_pairs(
     rows = np.empty(max(n, 1024), np.int64)  # grown by doubling: memory follows the pairs found
     offsets = np.zeros(meshes + 1, np.int64)
     k = 0
+    sc_lo, sc_hi = len(super_geo) * share // shares, len(super_geo) * (share + 1) // shares
     for r in range(meshes):
         known = known_lo[r] >= 0
-        for sc in range(1 if known else len(super_geo)):
+        span = known_hi[r] - known_lo[r]
+        for sc in range(0, 1) if known else range(sc_lo, sc_hi):
             if not known:
                 s = super_slice[sc]
                 if not _chunk_may_meet(
@@ -573,7 +579,7 @@ def chunk_pairs(
                 c0, c1, c2 = centre[s, r, 0], centre[s, r, 1], centre[s, r, 2]
                 rad = swept[s, r] + SWEPT_PAD_M
                 if known:
-                    lo, hi = known_lo[r], known_hi[r]
+                    lo, hi = known_lo[r] + span * share // shares, known_lo[r] + span * (share + 1) // shares
                 else:
                     if not _chunk_may_meet(geo, c, c0, c1, c2, rad):
                         continue

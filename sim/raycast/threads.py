@@ -27,7 +27,8 @@ def row_cuts(n: int, min_rows: int = MIN_ROWS_PER_THREAD) -> list[tuple[int, int
 
 
 def in_slices(work: Callable[[int, int], T], cuts: list[tuple[int, int]]) -> list[T]:
-    """work(lo, hi) for every slice of `cuts`, the first on the calling thread; results in slice order."""
+    """work(a, b) for every pair of `cuts` (row slices lo, hi, or a share and the number of shares), the
+    first on the calling thread; results in order."""
     futures = [_POOL.submit(work, lo, hi) for lo, hi in cuts[1:]]
     first = work(*cuts[0])
     return [first] + [f.result() for f in futures]

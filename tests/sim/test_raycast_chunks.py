@@ -17,6 +17,7 @@ from sim.raycast.embree import EmbreeCaster
 from sim.raycast.kernels import (
     CHUNK_RAYS,
     SUPER_CHUNKS,
+    bound_chunks,
     chunk_pairs,
     far_limits,
     pack_open_rays,
@@ -52,6 +53,16 @@ def meets(o, d, best, centre, radius):
     return (np.sum(w * w, axis=1) - along**2 <= radius**2) & (along >= -radius) & (along - radius <= best)
 
 
+def assert_split_is_one_pass(args, one_pass):
+    """chunk_pairs in shares on the caster's threads gives the arrays of one pass, and each share holds
+    some of the pairs."""
+    assert len(base.row_cuts(len(args[0]))) > 1
+    for share in range(2):
+        assert 0 < len(chunk_pairs(*args, share, 2)[1]) < len(one_pass[1])
+    for part, whole in zip(base._chunk_pairs_split(*args), one_pass, strict=True):
+        np.testing.assert_array_equal(part, whole)
+
+
 @pytest.mark.parametrize("shuffled", [False, True])
 def test_chunked_candidates_are_every_open_ray_meeting_its_sphere(shuffled):
     """Spheres in every direction (poles included), 0.5-40 m across at 5-200 m, each with a smaller sphere
@@ -83,7 +94,9 @@ def test_chunked_candidates_are_every_open_ray_meeting_its_sphere(shuffled):
     order = DirectionBins(d).order if shuffled else np.zeros(0, np.int64)
     chunks = ray_chunks(o, d, order, group, open_, best, slice_of_group, n_slices)
     none = np.full(meshes, -1, np.int64)
-    offsets, rows = chunk_pairs(o, d, order, chunks, open_, best, centre, radius, none, none, none[:0])
+    args = (o, d, order, chunks, open_, best, centre, radius, none, none, none[:0])
+    offsets, rows = chunk_pairs(*args, 0, 1)
+    assert_split_is_one_pass(args, (offsets, rows))
     own_slice = slice_of_group[group]
     for r in range(meshes):
         got = np.sort(rows[offsets[r] : offsets[r + 1]])
@@ -96,7 +109,9 @@ def test_chunked_candidates_are_every_open_ray_meeting_its_sphere(shuffled):
     known = np.sort(rng.choice(n, n // 3, replace=False))
     lo, hi = none.copy(), none.copy()
     lo[::2], hi[::2] = 0, len(known)
-    offsets_k, rows_k = chunk_pairs(o, d, order, chunks, open_, best, centre, radius, lo, hi, known)
+    args = (o, d, order, chunks, open_, best, centre, radius, lo, hi, known)
+    offsets_k, rows_k = chunk_pairs(*args, 0, 1)
+    assert_split_is_one_pass(args, (offsets_k, rows_k))
     for r in range(0, meshes, 2):
         expected = known[
             open_[known] & meets(o[known], d[known], best[known], whole_centre[r], whole_radius[r])
@@ -113,9 +128,13 @@ def test_chunk_bounds_hold_every_ray_of_their_chunk():
     best = rng.uniform(1.0, 300.0, n)
     open_ = rng.random(n) > 0.3
     slice_of_group = np.minimum(np.arange(group.max() + 1) * 3 // (group.max() + 1), 2)
-    geo, slices, super_geo, super_slices = ray_chunks(
-        o, d, np.zeros(0, np.int64), group, open_, best, slice_of_group, 3
-    )
+    rays = (o, d, np.zeros(0, np.int64), group, open_, best, slice_of_group, 3)
+    geo, slices, super_geo, super_slices = ray_chunks(*rays)
+    # bounded in super-chunk slices on the caster's threads: the tables of one pass
+    one_pass = tuple(np.full_like(a, -7) for a in (geo, slices, super_geo, super_slices))
+    bound_chunks(*rays, 0, len(super_geo), *one_pass)
+    for table, whole in zip((geo, slices, super_geo, super_slices), one_pass, strict=True):
+        np.testing.assert_array_equal(table, whole)
     for table, slice_table, size in (
         (geo, slices, CHUNK_RAYS),
         (super_geo, super_slices, CHUNK_RAYS * SUPER_CHUNKS),
