@@ -1,10 +1,9 @@
-"""Embree backend: embreex called directly (float32 at the boundary), two threads (it releases the GIL)."""
+"""Embree backend: embreex called directly (float32 at the boundary), on the caster's threads (it releases the
+GIL; sim.raycast.threads)."""
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from embreex.mesh_construction import TriangleMesh
@@ -12,13 +11,13 @@ from embreex.rtcore_scene import EmbreeScene
 
 from sim.raycast.base import SceneCaster
 from sim.raycast.kernels import far_limits
+from sim.raycast.threads import MIN_ROWS_PER_THREAD, in_slices, row_cuts
+from sim.raycast.threads import THREADS as THREADS  # the benchmarks split their raw casts alike
 from sim.scene import Scene
 
 Array = np.ndarray
 
-THREADS = 2
-MIN_RAYS_PER_THREAD = 20_000  # below this, a second thread costs more than it saves
-_POOL = ThreadPoolExecutor(max_workers=THREADS)
+MIN_RAYS_PER_THREAD = MIN_ROWS_PER_THREAD  # an own-body part's ~40k rays already pay for a second thread
 
 
 class EmbreeIntersector:
@@ -38,12 +37,9 @@ class EmbreeIntersector:
         # embree reports hits up to tfar; allow for float32 rounding and let the float64 refinement decide
         far = far_limits(np.ascontiguousarray(tfar, dtype=np.float64))
         n = len(o)
-        if n < 2 * MIN_RAYS_PER_THREAD:  # one call, nothing to join (embree's ids are int32)
-            out = self._run(o, d, far)
-            return out["geomID"], out["primID"], out["tfar"].astype(np.float64)
-        cuts = np.linspace(0, n, THREADS + 1).astype(int)
-        futures = [_POOL.submit(self._run, o[a:b], d[a:b], far[a:b]) for a, b in itertools.pairwise(cuts)]
-        parts = [f.result() for f in futures]
+        parts = in_slices(lambda a, b: self._run(o[a:b], d[a:b], far[a:b]), row_cuts(n, MIN_RAYS_PER_THREAD))
+        if len(parts) == 1:  # one call, nothing to join (embree's ids are int32)
+            return parts[0]["geomID"], parts[0]["primID"], parts[0]["tfar"].astype(np.float64)
         geom, prim = (np.concatenate([p[key] for p in parts]) for key in ("geomID", "primID"))
         return geom, prim, np.concatenate([p["tfar"] for p in parts], out=np.empty(n))  # float64, one pass
 

@@ -1,6 +1,7 @@
 """Row-split work on the caster's threads: the compiled per-ray kernels release the GIL (nogil), so a pass
 over N independent rows runs as THREADS slices at once, the first on the calling thread. Each row's result
-does not depend on the slice it falls in, so the split changes no bit."""
+does not depend on the slice it falls in, so the split changes no bit. The pool's workers never wait on the
+pool, so callers on several threads at once cannot deadlock it."""
 
 from __future__ import annotations
 
