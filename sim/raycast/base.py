@@ -18,6 +18,8 @@ A backend only supplies a `MeshIntersector`: first hits of rays against a fixed 
   actor, its rays gathered and its hits written in compiled passes; the reference mode does it actor
   by actor in numpy, the cone from all origins tested on every ray (sim.raycast.culling). Each ray's
   hit does not depend on which other rays are cast with it, so both give the same hits bit for bit;
+  the fast mode's passes over many rays (input checks, chunk bounds, candidates, sphere and box test,
+  static hits, refinement) run in row slices on two threads (sim.raycast.threads), joined in order;
 - the opt-in "instanced" mode casts every actor in one backend call instead: each actor's body-frame copy
   sits at its own offset in one scene, and each (ray, actor) pair becomes a ray in that body frame started
   where it enters the actor's sphere, shifted by the offset and stopped at the sphere's exit; the hits
