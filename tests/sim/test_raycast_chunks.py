@@ -2,6 +2,7 @@
 the fast caster against the reference caster on more library scenarios and on a scene of many actors."""
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -57,8 +58,9 @@ def assert_split_is_one_pass(args, one_pass):
     """chunk_pairs in shares on the caster's threads gives the arrays of one pass, and each share holds
     some of the pairs."""
     assert len(base.row_cuts(len(args[0]))) > 1
+    kernel: Callable[..., tuple[np.ndarray, np.ndarray]] = chunk_pairs
     for share in range(2):
-        assert 0 < len(chunk_pairs(*args, share, 2)[1]) < len(one_pass[1])
+        assert 0 < len(kernel(*args, share, 2)[1]) < len(one_pass[1])
     for part, whole in zip(base._chunk_pairs_split(*args), one_pass, strict=True):
         np.testing.assert_array_equal(part, whole)
 
