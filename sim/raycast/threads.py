@@ -1,11 +1,13 @@
 """Row-split work on the caster's threads: the compiled per-ray kernels release the GIL (nogil), so a pass
 over N independent rows runs as THREADS slices at once, the first on the calling thread. Each row's result
 does not depend on the slice it falls in, so the split changes no bit. The pool's workers never wait on the
-pool, so callers on several threads at once cannot deadlock it."""
+pool, so callers on several threads at once cannot deadlock it. A forked child (the sweep's workers) gets
+a pool of its own: the parent's worker threads do not exist there."""
 
 from __future__ import annotations
 
 import itertools
+import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
@@ -16,7 +18,15 @@ T = TypeVar("T")
 
 THREADS = 2
 MIN_ROWS_PER_THREAD = 8_000  # below this, handing a slice to another thread costs more than it saves
-_POOL = ThreadPoolExecutor(max_workers=THREADS - 1)
+_POOL: ThreadPoolExecutor | None = None
+_POOL_PID = -1  # the process that made _POOL
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL, _POOL_PID
+    if _POOL is None or os.getpid() != _POOL_PID:
+        _POOL, _POOL_PID = ThreadPoolExecutor(max_workers=THREADS - 1), os.getpid()
+    return _POOL
 
 
 def row_cuts(n: int, min_rows: int = MIN_ROWS_PER_THREAD) -> list[tuple[int, int]]:
@@ -30,6 +40,6 @@ def row_cuts(n: int, min_rows: int = MIN_ROWS_PER_THREAD) -> list[tuple[int, int
 def in_slices(work: Callable[[int, int], T], cuts: list[tuple[int, int]]) -> list[T]:
     """work(a, b) for every pair of `cuts` (row slices lo, hi, or a share and the number of shares), the
     first on the calling thread; results in order."""
-    futures = [_POOL.submit(work, lo, hi) for lo, hi in cuts[1:]]
+    futures = [_pool().submit(work, lo, hi) for lo, hi in cuts[1:]]
     first = work(*cuts[0])
     return [first] + [f.result() for f in futures]

@@ -30,3 +30,19 @@ def test_in_slices_returns_results_in_order_from_two_threads():
     assert in_slices(work, cuts) == [hi - lo for lo, hi in cuts]
     assert len({ident for *_, ident in seen}) == THREADS
     assert threading.get_ident() in {ident for *_, ident in seen}  # the first slice: the calling thread
+
+
+def test_a_forked_child_after_the_parent_used_the_pool_still_splits():
+    """The sweep forks its workers: a child must not hand slices to the parent's (absent) pool thread."""
+    import multiprocessing
+
+    cuts = row_cuts(100_000)
+    assert in_slices(lambda lo, hi: hi - lo, cuts) == [50_000, 50_000]  # the parent's pool has a thread now
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        result = pool.apply_async(in_slices, (_width, cuts))
+        assert result.get(timeout=30) == [50_000, 50_000]
+
+
+def _width(lo: int, hi: int) -> int:
+    return hi - lo
