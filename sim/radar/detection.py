@@ -364,7 +364,10 @@ RAIN_SAMPLERS = ("thinned", "per_cell")
 RAIN_QUADRATURE_NODES = (20, 40)
 """Gauss-Laguerre nodes of the alarm probability's expectation over the texture (`rain_alarm_probability`)
 for an integer texture shape k (the density's x^(k-1) a polynomial) and for any other: relative error
-< 1e-12 at k = 4 and < 1e-9 at k = 1.5 on the default radar's cells (tested against adaptive integrals)."""
+< 1e-12 at k = 4 (tested), <= 2e-13 up to k = 50 and ~1e-8 at k = 1 on the default radar's cells, against
+adaptive integrals; outside RAIN_TEXTURE_SHAPES the rule no longer follows the density's peak."""
+RAIN_TEXTURE_SHAPES = (1.0, 50.0)
+"""The finite texture shapes k the alarm law accepts (inclusive; k = inf, no texture, too)."""
 RAIN_THINNING_CLASSES = 24
 """Probability classes of the thinning (`RainAlarmLaw`): class j holds the cells with p_max 2^-(j+1) < p <=
 p_max 2^-j, the last one every smaller p."""
@@ -412,8 +415,11 @@ def rain_alarm_probability(
     Gamma density, by RAIN_QUADRATURE_NODES-point Gauss-Laguerre, in chunks of cells."""
     c, ref = np.asarray(cnr, float), np.asarray(reference_cnr, float)
     p_fa = config.false_alarm_probability
-    if not np.isfinite(texture_shape):
+    if texture_shape == np.inf:
         return np.maximum(rain_false_alarm_probability(config, c, ref) - p_fa, 0.0)
+    lo_k, hi_k = RAIN_TEXTURE_SHAPES
+    if not lo_k <= texture_shape <= hi_k:
+        raise ValueError(f"rain texture shape {texture_shape}: allowed {lo_k} to {hi_k}, or inf (no texture)")
     k = float(texture_shape)
     s, w = special.roots_genlaguerre(RAIN_QUADRATURE_NODES[0 if k.is_integer() else 1], 0.0)
     log_norm = k * np.log(k) - special.gammaln(k)

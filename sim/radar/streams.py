@@ -5,9 +5,9 @@ A frame seeds a few dozen generators (every radar and model has its own stream, 
 numpy's SeedSequence spends most of its time in per-call overhead around a hash of a few 32-bit words (its
 list coercion and `generate_state`). The hash itself is small: numpy's SeedSequence (after M. E. O'Neill's
 seed_seq_fe) mixes the entropy words into a pool of four 32-bit words, and PCG64 takes four 64-bit words
-drawn from that pool. `seed_words` computes those words in a small compiled kernel; PCG64 is then seeded from them
-through numpy's ISeedSequence interface, so numpy's own code does the PCG64 seeding. Anything other than
-non-negative ints goes to np.random.default_rng itself (its checks, its errors).
+drawn from that pool. `seed_words` computes those words in a small compiled kernel; PCG64 is then seeded
+from them through numpy's ISeedSequence interface, so numpy's own code does the PCG64 seeding. Anything
+other than non-negative ints goes to np.random.default_rng itself (its checks, its errors).
 tests/sim/radar/test_radar_streams.py checks words and streams against numpy's.
 """
 
@@ -99,7 +99,8 @@ class _Words(ISeedSequence):
 
 def generator_for(entropy: Sequence[int]) -> np.random.Generator:
     """np.random.default_rng(list(entropy)), the same stream bit for bit, seeded without SeedSequence's
-    overhead where every entry is a non-negative (Python or numpy) int."""
+    overhead where every entry is a non-negative (Python or numpy) int. Such a generator has no
+    SeedSequence behind it, so it cannot `spawn` (nothing here does)."""
     values = list(entropy)
     if not values or not all(isinstance(v, int | np.integer) and v >= 0 for v in values):
         return np.random.default_rng(values)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
@@ -20,13 +21,15 @@ THREADS = 2
 MIN_ROWS_PER_THREAD = 8_000  # below this, handing a slice to another thread costs more than it saves
 _POOL: ThreadPoolExecutor | None = None
 _POOL_PID = -1  # the process that made _POOL
+_POOL_LOCK = threading.Lock()
 
 
 def _pool() -> ThreadPoolExecutor:
     global _POOL, _POOL_PID
-    if _POOL is None or os.getpid() != _POOL_PID:
-        _POOL, _POOL_PID = ThreadPoolExecutor(max_workers=THREADS - 1), os.getpid()
-    return _POOL
+    with _POOL_LOCK:
+        if _POOL is None or os.getpid() != _POOL_PID:
+            _POOL, _POOL_PID = ThreadPoolExecutor(max_workers=THREADS - 1), os.getpid()
+        return _POOL
 
 
 def row_cuts(n: int, min_rows: int = MIN_ROWS_PER_THREAD) -> list[tuple[int, int]]:

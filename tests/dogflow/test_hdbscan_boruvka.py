@@ -182,8 +182,9 @@ def test_neighbours_are_the_brute_force_k_nearest():
 
 
 def test_neighbour_search_split_over_threads_is_the_brute_force_k_nearest(monkeypatch):
-    """The queries split over 1 to 3 threads: each split gives numpy's full-matrix answer (squared
-    distances summed dimension by dimension), so the threads do not change the neighbours."""
+    """The queries split over 1 and 2 threads (3 asked: the search takes at most one per 1,000 points): each
+    split gives numpy's full-matrix answer (squared distances summed dimension by dimension), so the threads
+    do not change the neighbours."""
     x = _blobs(np.random.default_rng(8), 2500, 7)
     _, idx_array, node_data, node_bounds = KDTree(x, leaf_size=13).get_arrays()
     arrays = (

@@ -53,7 +53,7 @@ def own_expectations(config, c, ref, k, f=None, panels=8, width=2.0):
 
 
 @pytest.mark.parametrize(("config", "rate"), [(CONFIG, 50.0), (RadarConfig(), 10.0)])
-@pytest.mark.parametrize(("k", "rel"), [(4.0, 1e-10), (1.5, 1e-9)])
+@pytest.mark.parametrize(("k", "rel"), [(4.0, 1e-10), (1.5, 1e-9), (50.0, 1e-11)])
 def test_alarm_probability_equals_an_adaptive_integral_over_the_texture(config, rate, k, rel):
     grid = rain_cells_cached(config, rate)
     c, ref = grid.live_cnr, grid.live_reference
@@ -73,6 +73,13 @@ def test_alarm_probability_equals_an_adaptive_integral_over_the_texture(config, 
     np.testing.assert_array_equal(
         rain_alarm_probability(config, c[rows], ref[rows], math.inf), own_q(config, c[rows], ref[rows], 1.0)
     )
+
+
+@pytest.mark.parametrize("k", [0.0, -1.0, 0.2, 200.0, math.nan])
+def test_alarm_probability_refuses_a_texture_shape_its_rule_cannot_follow(k):
+    grid = rain_cells_cached(CONFIG, 50.0)
+    with pytest.raises(ValueError, match="rain texture shape"):
+        rain_alarm_probability(CONFIG, grid.live_cnr[:3], grid.live_reference[:3], k)
 
 
 @pytest.fixture(scope="module")
