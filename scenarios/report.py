@@ -375,7 +375,8 @@ def _pivot(data: Data, metric: Metric, a: str, b: str) -> list[str]:
 
 
 def _headline_table(data: Data, axis: str) -> list[str]:
-    """DoGFlow's headline metrics along one axis: dynamic EPE and IoU over all ranges, then per range bin."""
+    """DoGFlow's headline metrics along one axis: dynamic EPE and IoU over all ranges, then per range bin
+    that holds data."""
     xs = data.values[axis]
     rows = [DYNAMIC_EPE, DYNAMIC_IOU]
     for b in (b for b in _bins(data) if b != "mean" and "summary" not in b):
@@ -384,7 +385,8 @@ def _headline_table(data: Data, axis: str) -> list[str]:
     lines = [f"| metric \\ {axis} | " + " | ".join(str(x) for x in xs) + " |", "|" + "---|" * (len(xs) + 1)]
     for m in rows:
         t = pooled(data, m, [axis])
-        lines.append(f"| {m.label} | " + " | ".join(_fmt(t.get((x,)), 3) for x in xs) + " |")
+        if t:  # a range bin no cell reaches is left out
+            lines.append(f"| {m.label} | " + " | ".join(_fmt(t.get((x,)), 3) for x in xs) + " |")
     return lines
 
 

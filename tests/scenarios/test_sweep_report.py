@@ -133,4 +133,4 @@ def test_a_one_axis_sweep_reports_its_headline_metrics_per_range_bin(tmp_path):
     # mean over seeds of 0.2 and 0.3 -> 0.25 (range 0.2-0.3); rain 35-50: 1.0 and 1.1 -> 1.05
     assert "| dynamic EPE 0-35 m (m) | 0.250 (0.200–0.300) | 0.450 (0.400–0.500) |" in lines
     assert "| dynamic EPE 35-50 m (m) | 0.650 (0.600–0.700) | 1.050 (1.000–1.100) |" in lines
-    assert any(line.startswith("| dynamic IoU |") for line in lines)
+    assert not any(line.startswith("| dynamic IoU") for line in lines)  # no cell has IoU rows: none printed
