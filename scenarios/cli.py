@@ -422,13 +422,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f" {exc.filename}" if exc.filename else ""
         return _fail(f"cannot read or write{where}: {exc.strerror or exc}")
     except KeyboardInterrupt:
-        _set_sigint(signal.SIG_IGN)  # a second Ctrl-C does not interrupt the message
-        print(f"testbed: {interrupted}", file=sys.stderr)
-        return 130
+        return _stopped(interrupted)
+    except Exception:
+        if _interrupts:  # a C extension turned the KeyboardInterrupt into its own error (numba's cache
+            return _stopped(interrupted)  # loader: SystemError): the run still was interrupted
+        raise
     finally:  # in-process callers (tests) get their own handler back; the program exits undisturbed
         _set_sigint(previous if _STARTUP_HANDLER is None else signal.SIG_IGN)
         sys.unraisablehook = sys.__unraisablehook__
         _interrupts.clear()
+
+
+def _stopped(message: str) -> int:
+    _set_sigint(signal.SIG_IGN)  # a second Ctrl-C does not interrupt the message
+    print(f"testbed: {message}", file=sys.stderr)
+    return 130
 
 
 def _fail(message: str) -> int:

@@ -253,3 +253,23 @@ def test_ctrl_c_during_start_up_and_mid_run_exits_130_with_one_line(tmp_path):
     code, err = _interrupt(tmp_path, first_frame_written, *args)
     assert (code, err.strip().splitlines()) == expected, err
     assert not (tmp_path / "out" / "t.h5").exists() and not (tmp_path / "out" / "t.scenario.toml").exists()
+
+
+def test_an_interrupt_a_c_extension_turned_into_another_error_still_exits_130(monkeypatch, capsys):
+    """numba's cache loader turns a KeyboardInterrupt raised inside it into a SystemError; the run was
+    still interrupted. The same error without a Ctrl-C is a bug and propagates."""
+
+    def interrupted_inside_an_extension(args):
+        cli._interrupts.append(signal.SIGINT)
+        raise SystemError("<function _numba_unpickle> returned a result with an exception set")
+
+    monkeypatch.setattr(cli, "_simulate", interrupted_inside_an_extension)
+    assert cli.main(["simulate", "x.toml"]) == 130
+    assert capsys.readouterr().err.strip().splitlines() == ["testbed: " + cli.RESUMABLE]
+
+    def broken(args):
+        raise SystemError("a real bug")
+
+    monkeypatch.setattr(cli, "_simulate", broken)
+    with pytest.raises(SystemError, match="a real bug"):
+        cli.main(["simulate", "x.toml"])
