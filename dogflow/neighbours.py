@@ -84,17 +84,20 @@ def _grid_kernel(
 
 
 @numba.njit(cache=True)
-def _grid_build(targets: Array, origin: Array, edge: float, dims: Array) -> tuple[Array, Array]:
-    """Counting sort of targets (T, 3) by voxel: order (T,) target indices voxel by voxel (ascending index
-    within a voxel), start (V + 1,) the first position of each voxel in order."""
+def _cell_sort(targets: Array, origin: Array, edge: float, dims: Array) -> tuple[Array, Array]:
+    """Counting sort of targets (T, >= D) by cell of a D-axis grid (dims (D,): cells per axis, the first D
+    coordinates; cell key = row-major index, ((c0 d1 + c1) d2 + c2) in 3-D): order (T,) target indices cell
+    by cell (ascending index within a cell), start (prod(dims) + 1,) the first position of each cell."""
     t = targets.shape[0]
-    key = np.empty(t, np.int64)
-    start = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
+    key = np.zeros(t, np.int64)
+    n_cells = 1
+    for a in range(len(dims)):
+        n_cells *= dims[a]
+    start = np.zeros(n_cells + 1, np.int64)
     for j in range(t):
-        cx = min(np.int64(np.floor((targets[j, 0] - origin[0]) / edge)), dims[0] - 1)
-        cy = min(np.int64(np.floor((targets[j, 1] - origin[1]) / edge)), dims[1] - 1)
-        cz = min(np.int64(np.floor((targets[j, 2] - origin[2]) / edge)), dims[2] - 1)
-        key[j] = (cx * dims[1] + cy) * dims[2] + cz
+        for a in range(len(dims)):
+            c = min(np.int64(np.floor((targets[j, a] - origin[a]) / edge)), dims[a] - 1)
+            key[j] = key[j] * dims[a] + c
         start[key[j] + 1] += 1
     for v in range(1, len(start)):
         start[v] += start[v - 1]
@@ -119,7 +122,7 @@ class _Grid:
         while int(np.prod(dims)) > cells:  # flat scenes: the volume estimate above is too small
             edge *= 2.0
             dims = np.floor(extent / edge).astype(np.int64) + 1
-        self.order, self.start = _grid_build(self.targets, self.origin, float(edge), dims)
+        self.order, self.start = _cell_sort(self.targets, self.origin, float(edge), dims)
         self.edge = float(edge)
         self.dims = dims
 
@@ -136,28 +139,6 @@ class _Grid:
             self.edge,
             self.dims,
         )
-
-
-@numba.njit(cache=True)
-def _column_build(targets: Array, origin: Array, edge: float, dims: Array) -> tuple[Array, Array, Array]:
-    """Counting sort of targets (T, 3) by (x, y) column: (targets in column order (T, 3), their indices
-    (T,), start (X Y + 1,) the first position of each column; column (x, y) = x Y + y)."""
-    t = targets.shape[0]
-    key = np.empty(t, np.int64)
-    start = np.zeros(dims[0] * dims[1] + 1, np.int64)
-    for j in range(t):
-        cx = min(np.int64(np.floor((targets[j, 0] - origin[0]) / edge)), dims[0] - 1)
-        cy = min(np.int64(np.floor((targets[j, 1] - origin[1]) / edge)), dims[1] - 1)
-        key[j] = cx * dims[1] + cy
-        start[key[j] + 1] += 1
-    for v in range(1, len(start)):
-        start[v] += start[v - 1]
-    fill = start[:-1].copy()
-    order = np.empty(t, np.int64)
-    for j in range(t):
-        order[fill[key[j]]] = j
-        fill[key[j]] += 1
-    return targets[order], order, start
 
 
 @numba.njit(cache=True)
@@ -223,7 +204,8 @@ def _column_nearest(queries_m: Array, radius_m: Array, targets_m: Array) -> tupl
     while int(np.prod(dims)) > columns:  # a thin strip: the area estimate above is too small
         edge *= 1.25
         dims = np.floor(extent / edge).astype(np.int64) + 1
-    sorted_targets, order, start = _column_build(targets, origin, edge, dims)
+    order, start = _cell_sort(targets, origin, edge, dims)
+    sorted_targets = targets[order]
     return _column_kernel(
         np.ascontiguousarray(queries_m, np.float64), reach, sorted_targets, order, start, origin, edge, dims
     )
