@@ -161,20 +161,24 @@ def test_tree_weight_is_the_dense_minimum_spanning_trees():
         assert linkage[-1, 3] == len(x)  # the last merge holds every point
 
 
+def _tree_arrays(x: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The neighbour search's view of scikit-learn's KD-tree of x (leaf size 13)."""
+    _, idx_array, node_data, node_bounds = KDTree(x, leaf_size=13).get_arrays()
+    return (
+        np.asarray(idx_array, np.int64),
+        np.asarray(node_data["idx_start"], np.int64),
+        np.asarray(node_data["idx_end"], np.int64),
+        np.asarray(node_data["is_leaf"], np.bool_),
+        np.asarray(node_data["radius"], np.float64),
+        np.ascontiguousarray(node_bounds),
+    )
+
+
 def test_neighbours_are_the_brute_force_k_nearest():
     """The neighbour search against numpy's full distance matrix, ordered by (squared distance, index)."""
     rng = np.random.default_rng(4)
     for x in (_blobs(rng, 900, 6), np.round(_blobs(rng, 500, 3)), _lattice()):
-        _, idx_array, node_data, node_bounds = KDTree(x, leaf_size=13).get_arrays()
-        arrays = (
-            np.asarray(idx_array, np.int64),
-            np.asarray(node_data["idx_start"], np.int64),
-            np.asarray(node_data["idx_end"], np.int64),
-            np.asarray(node_data["is_leaf"], np.bool_),
-            np.asarray(node_data["radius"], np.float64),
-            np.ascontiguousarray(node_bounds),
-        )
-        idx, rdist = hb._knn(np.ascontiguousarray(x), *arrays, 7)
+        idx, rdist = hb._knn(np.ascontiguousarray(x), *_tree_arrays(x), 7)
         full = ((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)
         order = np.lexsort((np.broadcast_to(np.arange(len(x)), full.shape), full), axis=1)[:, :7]
         np.testing.assert_array_equal(idx, order)
@@ -186,15 +190,7 @@ def test_neighbour_search_split_over_threads_is_the_brute_force_k_nearest(monkey
     split gives numpy's full-matrix answer (squared distances summed dimension by dimension), so the threads
     do not change the neighbours."""
     x = _blobs(np.random.default_rng(8), 2500, 7)
-    _, idx_array, node_data, node_bounds = KDTree(x, leaf_size=13).get_arrays()
-    arrays = (
-        np.asarray(idx_array, np.int64),
-        np.asarray(node_data["idx_start"], np.int64),
-        np.asarray(node_data["idx_end"], np.int64),
-        np.asarray(node_data["is_leaf"], np.bool_),
-        np.asarray(node_data["radius"], np.float64),
-        np.ascontiguousarray(node_bounds),
-    )
+    arrays = _tree_arrays(x)
     full = np.zeros((len(x), len(x)))
     for j in range(x.shape[1]):
         full += (x[:, None, j] - x[None, :, j]) ** 2
