@@ -596,7 +596,8 @@ def chunk_pairs(
                         continue
                     if k == len(rows):
                         grown = np.empty(2 * len(rows), np.int64)
-                        grown[:k] = rows[:k]
+                        for q in range(k):  # not grown[:k] = rows[:k]: see spray_kernel._grown
+                            grown[q] = rows[q]
                         rows = grown
                     rows[k] = i
                     k += 1

@@ -286,8 +286,10 @@ def _grown(rows: Array, cells: Array) -> tuple[Array, Array]:
     m = len(rows)
     more_rows = np.empty((2 * m, 2), np.int64)
     more_cells = np.empty((2 * m, cells.shape[1]))
-    more_rows[:m] = rows
-    more_cells[:m] = cells
+    for i in range(m):  # element loops: a slice assignment from an array compiles numba's shape-error text
+        more_rows[i, 0], more_rows[i, 1] = rows[i, 0], rows[i, 1]
+        for j in range(cells.shape[1]):
+            more_cells[i, j] = cells[i, j]
     return more_rows, more_cells
 
 
@@ -504,8 +506,10 @@ def sweep_plumes(
     cells_out = np.empty((m, 5 + n_parts))
     for k in range(m):  # counting sort by plume, stable: each plume's cells stay in beam order
         p = echo_rows[k, 0]
-        rows_out[start_of[p]] = echo_rows[k]
-        cells_out[start_of[p]] = echo_cells[k]
+        at = start_of[p]
+        rows_out[at, 0], rows_out[at, 1] = echo_rows[k, 0], echo_rows[k, 1]
+        for j in range(5 + n_parts):  # element by element: see _grown
+            cells_out[at, j] = echo_cells[k, j]
         start_of[p] += 1
     return rest, rest_var, entry, hard, rows_out, cells_out, per_plume
 
