@@ -55,9 +55,10 @@ Array = np.ndarray
 USE_COMPILED = True  # False: the package's own routine (`package_single_linkage`), the reference
 KNN_LEAF_SIZE = 40  # the package's KD-tree leaf size for the core distances (HDBSCAN(leaf_size=40))
 _BORUVKA_LEAF_SIZE = KNN_LEAF_SIZE // 3  # the package builds its Boruvka tree with leaf_size // 3
-# threads of the neighbour search (each point searched alone: the result does not depend on it); 1: on
-# the shared, overloaded 2-core machine 2 threads were slower (0.76-0.9x the tree); untimed on idle cores
-KNN_THREADS = 1
+# threads of the neighbour search (each point searched alone: the result does not depend on it); on idle
+# cores 2 threads take 126-155 ms against 184-252 ms for one (68k points, 2 cores; under a load of 6-10 they
+# were slower, 0.76-0.9x the tree)
+KNN_THREADS = 2
 _DBL_MAX = np.finfo(np.float64).max
 # a KD-tree as arrays: idx_array, idx_start, idx_end, is_leaf, radius (per node), bounds (2, nodes, d)
 Arrays = tuple[Array, Array, Array, Array, Array, Array]
