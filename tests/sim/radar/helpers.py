@@ -68,3 +68,7 @@ def wall_plane(y: float, x0: float = -500.0, x1: float = 500.0, height: float = 
 
 
 GROUND_PLANE = ReflectorPlane("ground", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0))
+
+# a small radar for the rain-clutter tests (40 m, +-8 deg: a few thousand rain cells), on a sensor at 22 m/s
+RAIN_CONFIG = replace(RadarConfig(), max_range_m=40.0, elevation_fov_near_range_m=40.0, azimuth_fov_deg=8.0)
+RAIN_V_SENSOR = np.array([22.0, 0.0, 0.0])

@@ -24,12 +24,19 @@ from sim.radar.multipath import Legs, Planes, cast_legs, specular_points, specul
 from sim.raycast import make_caster
 from sim.rig import MountedRadar, Rig, minimal_rig, mount
 from sim.scene import SceneObject, barrier_faces
-from tests.sim.radar.helpers import GROUND_PLANE, actor, box, ground, oracle, rig_rng, scene
-
-RAIN_CONFIG = dataclasses.replace(
-    RadarConfig(), max_range_m=40.0, elevation_fov_near_range_m=40.0, azimuth_fov_deg=8.0
+from tests.sim.radar.helpers import (
+    GROUND_PLANE,
+    RAIN_CONFIG,
+    RAIN_V_SENSOR,
+    actor,
+    box,
+    ground,
+    oracle,
+    rig_rng,
+    scene,
 )
-V_SENSOR = np.array([22.0, 0.0, 0.0])
+
+V_SENSOR = RAIN_V_SENSOR
 
 
 def _assert_same_alarms(a, b):

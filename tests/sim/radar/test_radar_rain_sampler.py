@@ -21,12 +21,10 @@ from sim.radar.detection import (
     rain_clutter,
     thinned_rain_alarms,
 )
+from tests.sim.radar.helpers import RAIN_CONFIG, RAIN_V_SENSOR
 
-CONFIG = dataclasses.replace(
-    RadarConfig(), max_range_m=40.0, elevation_fov_near_range_m=40.0, azimuth_fov_deg=8.0
-)
+CONFIG, V_SENSOR = RAIN_CONFIG, RAIN_V_SENSOR
 RATE, K, SCANS = 50.0, 4.0, 400
-V_SENSOR = np.array([22.0, 0.0, 0.0])
 SAMPLERS = ("per_cell", "thinned", "thinned, one skip per round")
 
 
